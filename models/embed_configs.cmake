@@ -1,0 +1,13 @@
+# Writes a header holding every built-in config's JSON text.
+file(GLOB FILES ${DIR}/*.json)
+list(SORT FILES)
+set(body "// Generated from models/configs/*.json; do not edit.\n#pragma once\n")
+string(APPEND body "namespace smodp::models {\nstruct BuiltinConfig { const char* name; const char* json; };\n")
+string(APPEND body "inline constexpr BuiltinConfig kBuiltinConfigs[] = {\n")
+foreach(f ${FILES})
+  get_filename_component(n ${f} NAME_WE)
+  file(READ ${f} text)
+  string(APPEND body "  {\"${n}\", R\"smodpjson(${text})smodpjson\"},\n")
+endforeach()
+string(APPEND body "};\n}  // namespace smodp::models\n")
+file(WRITE ${OUT} "${body}")

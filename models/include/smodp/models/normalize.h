@@ -1,0 +1,32 @@
+// Observation and action normalisation (DESIGN §3.1). Statistics live in the model as the
+// tensors norm.* of the tensor list.
+#pragma once
+
+namespace smodp::models {
+
+// Action ranges narrower than this are treated as constant: centred, not scaled.
+inline constexpr float kMinActionRange = 1e-4f;
+// Proprio standard deviations below this are replaced by 1 (a constant input is centred only).
+inline constexpr float kMinProprioStd = 1e-6f;
+
+inline float normalize_pixel(unsigned char v, float mean, float std_dev) {
+  return (static_cast<float>(v) * (1.0f / 255.0f) - mean) / std_dev;
+}
+
+inline float normalize_proprio(float p, float mean, float std_dev) {
+  return (p - mean) / (std_dev < kMinProprioStd ? 1.0f : std_dev);
+}
+
+inline float normalize_action(float a, float lo, float hi) {
+  const float range = hi - lo;
+  if (range < kMinActionRange) return a - 0.5f * (lo + hi);
+  return 2.0f * (a - lo) / range - 1.0f;
+}
+
+inline float denormalize_action(float x, float lo, float hi) {
+  const float range = hi - lo;
+  if (range < kMinActionRange) return x + 0.5f * (lo + hi);
+  return (x + 1.0f) * 0.5f * range + lo;
+}
+
+}  // namespace smodp::models

@@ -1,0 +1,95 @@
+// Loading a .smodp model: a verified, zero-copy view of a byte span (typically a read-only
+// mapping). Nothing is copied or allocated; the bytes must outlive the view.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "smodp/models/config.h"
+#include "smodp/runtime/memory_plan.h"
+#include "smodp/runtime/status.h"
+
+namespace smodp::fb {
+struct Model;
+}
+
+namespace smodp::runtime {
+
+enum class TensorType : uint8_t { kF32 = 0, kI8 = 1 };
+
+struct TensorRef {
+  const char* name;
+  TensorType type;
+  int rank;
+  int64_t shape[4];
+  const uint8_t* data;   // F32: numel floats; I8: shape[0] rows of row_stride bytes
+  size_t data_bytes;
+  const float* scales;   // I8 only: one per output row
+  uint32_t row_stride;   // I8 only: bytes per row, a multiple of 64
+  float max_abs_error;   // quantisation report (0 for F32)
+  float rel_l2_error;
+
+  const float* f32() const { return reinterpret_cast<const float*>(data); }
+  const int8_t* i8() const { return reinterpret_cast<const int8_t*>(data); }
+};
+
+struct TaskRef {
+  const char* name;
+  const char* instruction;
+  const float* embedding;  // config().text_dim values
+};
+
+struct SkillRef {
+  const char* label;
+  const float* embedding;  // config().text_dim values, unit length
+};
+
+struct LoadOptions {
+  bool verify_checksums = true;  // CRC of every segment and of the whole file
+};
+
+class ModelView {
+ public:
+  const models::ModelConfig& config() const { return config_; }
+  const MemoryPlan& plan() const { return plan_; }
+  uint64_t arena_bytes() const { return plan_.arena_bytes; }
+  size_t file_bytes() const { return size_; }
+  const uint8_t* file_data() const { return data_; }
+
+  // Tensors are stored in tensor-list order (models::for_each_tensor), so index i of the
+  // list is index i here.
+  int tensor_count() const;
+  TensorRef tensor(int index) const;
+  int find_tensor(const char* name) const;  // -1 if absent
+
+  int task_count() const;
+  TaskRef task(int index) const;
+  int find_task(const char* name) const;  // by name or instruction; -1 if absent
+  int skill_count() const;
+  SkillRef skill(int index) const;
+
+  const fb::Model* flatbuffer() const { return root_; }
+  bool checksums_verified() const { return checksums_verified_; }
+
+ private:
+  friend Status load_model(const void*, size_t, ModelView*, const LoadOptions&);
+  const uint8_t* data_ = nullptr;
+  size_t size_ = 0;
+  const fb::Model* root_ = nullptr;
+  models::ModelConfig config_;
+  MemoryPlan plan_;
+  bool checksums_verified_ = false;
+};
+
+// Verifies the FlatBuffer, the identifier, the format version, the config, every tensor's
+// name, shape, dtype, size, alignment and values' bounds against the config, the stored
+// plan against plan_memory(), and (by default) every checksum. Never crashes on bad bytes.
+Status load_model(const void* data, size_t size, ModelView* out, const LoadOptions& opts = {});
+
+// Reads only the arena size from the plan, with bounds checks but without verifying the
+// rest, so a caller can size the arena before loading.
+Status peek_arena_bytes(const void* data, size_t size, uint64_t* arena_bytes);
+
+inline constexpr uint32_t kFormatVersion = 1;
+
+}  // namespace smodp::runtime
