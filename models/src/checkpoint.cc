@@ -131,11 +131,16 @@ Checkpoint init_checkpoint(const ModelConfig& cfg, uint64_t seed) {
         break;
       case TensorRole::kStatistic: {
         float fill = 0.0f;
-        if (name == "norm.image_mean") fill = 0.5f;
-        else if (name == "norm.image_std") fill = 0.25f;
-        else if (name == "norm.proprio_std") fill = 1.0f;
-        else if (name == "norm.action_min") fill = -1.0f;
-        else if (name == "norm.action_max") fill = 1.0f;
+        if (name == "norm.image_mean")
+          fill = 0.5f;
+        else if (name == "norm.image_std")
+          fill = 0.25f;
+        else if (name == "norm.proprio_std")
+          fill = 1.0f;
+        else if (name == "norm.action_min")
+          fill = -1.0f;
+        else if (name == "norm.action_max")
+          fill = 1.0f;
         for (auto& x : v) x = fill;
         break;
       }

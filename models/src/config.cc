@@ -40,22 +40,31 @@ bool validate(const ModelConfig& c, char* err, size_t len) {
   struct {
     int v;
     const char* key;
-  } pos[] = {{c.d_model, "d_model"},       {c.n_layers, "n_layers"},
-             {c.n_heads, "n_heads"},       {c.n_experts, "n_experts"},
-             {c.top_k, "top_k"},           {c.expert_hidden, "expert_hidden"},
-             {c.router_hidden, "router_hidden"}, {c.horizon, "horizon"},
-             {c.action_dim, "action_dim"}, {c.proprio_dim, "proprio_dim"},
-             {c.n_exec, "n_exec"},         {c.n_views, "n_views"},
-             {c.n_frames, "n_frames"},     {c.image_size, "image_size"},
-             {c.tokens_per_view, "tokens_per_view"}, {c.cnn_stages, "cnn_stages"},
-             {c.gn_groups, "gn_groups"},   {c.text_dim, "text_dim"},
-             {c.skill_hidden, "skill_hidden"}, {c.train_steps, "train_steps"},
+  } pos[] = {{c.d_model, "d_model"},
+             {c.n_layers, "n_layers"},
+             {c.n_heads, "n_heads"},
+             {c.n_experts, "n_experts"},
+             {c.top_k, "top_k"},
+             {c.expert_hidden, "expert_hidden"},
+             {c.router_hidden, "router_hidden"},
+             {c.horizon, "horizon"},
+             {c.action_dim, "action_dim"},
+             {c.proprio_dim, "proprio_dim"},
+             {c.n_exec, "n_exec"},
+             {c.n_views, "n_views"},
+             {c.n_frames, "n_frames"},
+             {c.image_size, "image_size"},
+             {c.tokens_per_view, "tokens_per_view"},
+             {c.cnn_stages, "cnn_stages"},
+             {c.gn_groups, "gn_groups"},
+             {c.text_dim, "text_dim"},
+             {c.skill_hidden, "skill_hidden"},
+             {c.train_steps, "train_steps"},
              {c.infer_steps, "infer_steps"}};
   for (const auto& p : pos)
     if (!positive(p.v, p.key, err, len)) return false;
 
-  if (c.d_model % c.n_heads != 0)
-    return fail(err, len, "n_heads", "must divide d_model");
+  if (c.d_model % c.n_heads != 0) return fail(err, len, "n_heads", "must divide d_model");
   if (c.n_layers > kMaxLayers) return fail(err, len, "n_layers", "at most 32 layers");
   if (c.n_experts > kMaxExperts) return fail(err, len, "n_experts", "at most 64 experts");
   if (c.top_k > c.n_experts) return fail(err, len, "top_k", "must not exceed n_experts");
@@ -72,8 +81,7 @@ bool validate(const ModelConfig& c, char* err, size_t len) {
   {
     int s = c.image_size;
     for (int i = 0; i < c.cnn_stages; ++i) {
-      if (s % 2 != 0)
-        return fail(err, len, "image_size", "must be divisible by 2^cnn_stages");
+      if (s % 2 != 0) return fail(err, len, "image_size", "must be divisible by 2^cnn_stages");
       s /= 2;
     }
     if (s % c.pool_grid() != 0)
@@ -106,24 +114,32 @@ bool validate(const ModelConfig& c, char* err, size_t len) {
 
 const char* to_string(AttentionMode m) {
   switch (m) {
-    case AttentionMode::kBlock: return "block";
-    case AttentionMode::kCausal: return "causal";
-    case AttentionMode::kFull: return "full";
+    case AttentionMode::kBlock:
+      return "block";
+    case AttentionMode::kCausal:
+      return "causal";
+    case AttentionMode::kFull:
+      return "full";
   }
   return "?";
 }
 const char* to_string(RoutingMode m) {
   switch (m) {
-    case RoutingMode::kSkill: return "skill";
-    case RoutingMode::kNoise: return "noise";
-    case RoutingMode::kDense: return "dense";
+    case RoutingMode::kSkill:
+      return "skill";
+    case RoutingMode::kNoise:
+      return "noise";
+    case RoutingMode::kDense:
+      return "dense";
   }
   return "?";
 }
 const char* to_string(NoiseSchedule s) {
   switch (s) {
-    case NoiseSchedule::kSquaredCosCapV2: return "squaredcos_cap_v2";
-    case NoiseSchedule::kLinear: return "linear";
+    case NoiseSchedule::kSquaredCosCapV2:
+      return "squaredcos_cap_v2";
+    case NoiseSchedule::kLinear:
+      return "linear";
   }
   return "?";
 }

@@ -57,48 +57,75 @@ ModelConfig config_from_json(const std::string& text) {
       const auto s = get_string(v, k);
       if (s.empty() || s.size() >= kNameLen) bad(k, "must have 1 to 31 characters");
       std::snprintf(c.name, sizeof(c.name), "%s", s.c_str());
-    } else if (k == "d_model") c.d_model = get_int(v, k);
-    else if (k == "n_layers") c.n_layers = get_int(v, k);
-    else if (k == "n_heads") c.n_heads = get_int(v, k);
-    else if (k == "n_experts") c.n_experts = get_int(v, k);
-    else if (k == "top_k") c.top_k = get_int(v, k);
-    else if (k == "expert_hidden") c.expert_hidden = get_int(v, k);
-    else if (k == "router_hidden") c.router_hidden = get_int(v, k);
-    else if (k == "router_temperature") c.router_temperature = get_float(v, k);
-    else if (k == "renormalize_gates") c.renormalize_gates = get_bool(v, k);
+    } else if (k == "d_model")
+      c.d_model = get_int(v, k);
+    else if (k == "n_layers")
+      c.n_layers = get_int(v, k);
+    else if (k == "n_heads")
+      c.n_heads = get_int(v, k);
+    else if (k == "n_experts")
+      c.n_experts = get_int(v, k);
+    else if (k == "top_k")
+      c.top_k = get_int(v, k);
+    else if (k == "expert_hidden")
+      c.expert_hidden = get_int(v, k);
+    else if (k == "router_hidden")
+      c.router_hidden = get_int(v, k);
+    else if (k == "router_temperature")
+      c.router_temperature = get_float(v, k);
+    else if (k == "renormalize_gates")
+      c.renormalize_gates = get_bool(v, k);
     else if (k == "attention") {
       if (!parse_attention(get_string(v, k).c_str(), &c.attention))
         bad(k, "must be one of block, causal, full");
     } else if (k == "routing") {
       if (!parse_routing(get_string(v, k).c_str(), &c.routing))
         bad(k, "must be one of skill, noise, dense");
-    } else if (k == "horizon") c.horizon = get_int(v, k);
-    else if (k == "action_dim") c.action_dim = get_int(v, k);
-    else if (k == "proprio_dim") c.proprio_dim = get_int(v, k);
-    else if (k == "n_exec") c.n_exec = get_int(v, k);
-    else if (k == "n_views") c.n_views = get_int(v, k);
-    else if (k == "n_frames") c.n_frames = get_int(v, k);
-    else if (k == "image_size") c.image_size = get_int(v, k);
-    else if (k == "tokens_per_view") c.tokens_per_view = get_int(v, k);
+    } else if (k == "horizon")
+      c.horizon = get_int(v, k);
+    else if (k == "action_dim")
+      c.action_dim = get_int(v, k);
+    else if (k == "proprio_dim")
+      c.proprio_dim = get_int(v, k);
+    else if (k == "n_exec")
+      c.n_exec = get_int(v, k);
+    else if (k == "n_views")
+      c.n_views = get_int(v, k);
+    else if (k == "n_frames")
+      c.n_frames = get_int(v, k);
+    else if (k == "image_size")
+      c.image_size = get_int(v, k);
+    else if (k == "tokens_per_view")
+      c.tokens_per_view = get_int(v, k);
     else if (k == "cnn_channels") {
       if (!v.is_array() || v.empty() || v.size() > kMaxCnnStages)
         bad(k, "must be a list of 1 to 6 channel counts");
       c.cnn_stages = static_cast<int>(v.size());
       for (int i = 0; i < kMaxCnnStages; ++i)
         c.cnn_channels[i] = i < c.cnn_stages ? get_int(v[i], k) : 0;
-    } else if (k == "gn_groups") c.gn_groups = get_int(v, k);
-    else if (k == "text_dim") c.text_dim = get_int(v, k);
-    else if (k == "skill_hidden") c.skill_hidden = get_int(v, k);
-    else if (k == "train_steps") c.train_steps = get_int(v, k);
-    else if (k == "infer_steps") c.infer_steps = get_int(v, k);
+    } else if (k == "gn_groups")
+      c.gn_groups = get_int(v, k);
+    else if (k == "text_dim")
+      c.text_dim = get_int(v, k);
+    else if (k == "skill_hidden")
+      c.skill_hidden = get_int(v, k);
+    else if (k == "train_steps")
+      c.train_steps = get_int(v, k);
+    else if (k == "infer_steps")
+      c.infer_steps = get_int(v, k);
     else if (k == "schedule") {
       if (!parse_schedule(get_string(v, k).c_str(), &c.schedule))
         bad(k, "must be squaredcos_cap_v2 or linear");
-    } else if (k == "lambda_lb") c.lambda_lb = get_float(v, k);
-    else if (k == "lambda_inter") c.lambda_inter = get_float(v, k);
-    else if (k == "lambda_intra") c.lambda_intra = get_float(v, k);
-    else if (k == "contrastive_temperature") c.contrastive_temperature = get_float(v, k);
-    else if (k == "keep_ratio") c.keep_ratio = get_float(v, k);
+    } else if (k == "lambda_lb")
+      c.lambda_lb = get_float(v, k);
+    else if (k == "lambda_inter")
+      c.lambda_inter = get_float(v, k);
+    else if (k == "lambda_intra")
+      c.lambda_intra = get_float(v, k);
+    else if (k == "contrastive_temperature")
+      c.contrastive_temperature = get_float(v, k);
+    else if (k == "keep_ratio")
+      c.keep_ratio = get_float(v, k);
     else if (k == "intra_layers") {
       if (v.is_string() && v.get<std::string>() == "all") {
         c.intra_layers_mask = 0;

@@ -36,20 +36,27 @@ bool parse_dtype(const std::string& s, DType* d) {
 
 const char* to_string(DType d) {
   switch (d) {
-    case DType::kF32: return "F32";
-    case DType::kF16: return "F16";
-    case DType::kBF16: return "BF16";
-    case DType::kI8: return "I8";
+    case DType::kF32:
+      return "F32";
+    case DType::kF16:
+      return "F16";
+    case DType::kBF16:
+      return "BF16";
+    case DType::kI8:
+      return "I8";
   }
   return "?";
 }
 
 size_t dtype_size(DType d) {
   switch (d) {
-    case DType::kF32: return 4;
+    case DType::kF32:
+      return 4;
     case DType::kF16:
-    case DType::kBF16: return 2;
-    case DType::kI8: return 1;
+    case DType::kBF16:
+      return 2;
+    case DType::kI8:
+      return 1;
   }
   return 0;
 }
@@ -83,7 +90,8 @@ SafeTensorsFile SafeTensorsFile::parse(std::vector<uint8_t> bytes, const std::st
   if (b.size() < 8) fail(what, "file is shorter than the 8-byte header length (truncated?)");
   uint64_t hlen = 0;
   for (int i = 0; i < 8; ++i) hlen |= static_cast<uint64_t>(b[i]) << (8 * i);
-  if (hlen > kMaxHeaderBytes) fail(what, "header length " + std::to_string(hlen) + " is implausible");
+  if (hlen > kMaxHeaderBytes)
+    fail(what, "header length " + std::to_string(hlen) + " is implausible");
   if (hlen > b.size() - 8)
     fail(what, "header length " + std::to_string(hlen) + " runs past the end of the file (" +
                    std::to_string(b.size()) + " bytes; truncated?)");
@@ -140,7 +148,8 @@ SafeTensorsFile SafeTensorsFile::parse(std::vector<uint8_t> bytes, const std::st
     for (const auto& s : shp) {
       if (!s.is_number_unsigned()) fail(what, where + " has a negative or non-integer dimension");
       const uint64_t v = s.get<uint64_t>();
-      if (v > (1ULL << 40) || (v && numel > (1ULL << 40) / v)) fail(what, where + " is implausibly large");
+      if (v > (1ULL << 40) || (v && numel > (1ULL << 40) / v))
+        fail(what, where + " is implausibly large");
       numel *= v;
       t.shape.push_back(static_cast<int64_t>(v));
     }
@@ -155,8 +164,8 @@ SafeTensorsFile SafeTensorsFile::parse(std::vector<uint8_t> bytes, const std::st
                      std::to_string(data_size) + " bytes (truncated?)");
     const uint64_t expect = numel * dtype_size(t.dtype);
     if (o1 - o0 != expect)
-      fail(what, where + " holds " + std::to_string(o1 - o0) + " bytes but its shape and dtype need " +
-                     std::to_string(expect));
+      fail(what, where + " holds " + std::to_string(o1 - o0) +
+                     " bytes but its shape and dtype need " + std::to_string(expect));
     t.data = b.data() + data_begin + o0;
     t.nbytes = static_cast<size_t>(expect);
     ranges.emplace_back(o0, o1);
@@ -188,7 +197,9 @@ std::vector<float> SafeTensorsFile::to_f32(const std::string& name) const {
   std::vector<float> out(n);
   for (size_t i = 0; i < n; ++i) {
     switch (t->dtype) {
-      case DType::kF32: std::memcpy(&out[i], t->data + 4 * i, 4); break;
+      case DType::kF32:
+        std::memcpy(&out[i], t->data + 4 * i, 4);
+        break;
       case DType::kF16: {
         uint16_t h;
         std::memcpy(&h, t->data + 2 * i, 2);
@@ -201,15 +212,18 @@ std::vector<float> SafeTensorsFile::to_f32(const std::string& name) const {
         out[i] = bf16_to_f32(h);
         break;
       }
-      case DType::kI8: out[i] = static_cast<int8_t>(t->data[i]); break;
+      case DType::kI8:
+        out[i] = static_cast<int8_t>(t->data[i]);
+        break;
     }
   }
   return out;
 }
 
-void SafeTensorsWriter::add(const std::string& name, DType dtype,
-                            const std::vector<int64_t>& shape, const void* data, size_t nbytes) {
-  if (name.empty() || name == "__metadata__") throw SafeTensorsError("invalid tensor name '" + name + "'");
+void SafeTensorsWriter::add(const std::string& name, DType dtype, const std::vector<int64_t>& shape,
+                            const void* data, size_t nbytes) {
+  if (name.empty() || name == "__metadata__")
+    throw SafeTensorsError("invalid tensor name '" + name + "'");
   for (const auto& e : entries_)
     if (e.name == name) throw SafeTensorsError("tensor '" + name + "' added twice");
   int64_t numel = 1;
@@ -296,9 +310,12 @@ void write_file_atomic(const std::string& path, const void* data, size_t n) {
 float f16_to_f32(uint16_t h) {
   const uint32_t sign = (h >> 15) & 1u, exp = (h >> 10) & 0x1fu, man = h & 0x3ffu;
   float v;
-  if (exp == 0) v = std::ldexp(static_cast<float>(man), -24);
-  else if (exp == 31) v = man ? NAN : INFINITY;
-  else v = std::ldexp(static_cast<float>(man | 0x400u), static_cast<int>(exp) - 25);
+  if (exp == 0)
+    v = std::ldexp(static_cast<float>(man), -24);
+  else if (exp == 31)
+    v = man ? NAN : INFINITY;
+  else
+    v = std::ldexp(static_cast<float>(man | 0x400u), static_cast<int>(exp) - 25);
   return sign ? -v : v;
 }
 
@@ -337,7 +354,8 @@ uint16_t f32_to_f16(float f) {
     ++exp;
   }
   if (exp >= 31) return static_cast<uint16_t>(sign | 0x7c00u);
-  return static_cast<uint16_t>(sign | (static_cast<uint32_t>(exp) << 10) | static_cast<uint32_t>(mant));
+  return static_cast<uint16_t>(sign | (static_cast<uint32_t>(exp) << 10) |
+                               static_cast<uint32_t>(mant));
 }
 
 }  // namespace smodp::models

@@ -17,8 +17,8 @@ class Emitter {
     expert_ = expert;
   }
 
-  void emit(const char* name, TensorRole role, int rank, int64_t d0, int64_t d1 = 0,
-            int64_t d2 = 0, int64_t d3 = 0) {
+  void emit(const char* name, TensorRole role, int rank, int64_t d0, int64_t d1 = 0, int64_t d2 = 0,
+            int64_t d3 = 0) {
     TensorSpec s{};
     std::snprintf(s.name, sizeof(s.name), "%s", name);
     s.rank = rank;
@@ -202,32 +202,52 @@ std::string shape_string(const TensorSpec& s) {
 
 const char* to_string(Module m) {
   switch (m) {
-    case Module::kVision: return "vision";
-    case Module::kContext: return "context";
-    case Module::kSkill: return "skill_predictor";
-    case Module::kCondition: return "skill_conditioning";
-    case Module::kAction: return "action_tokens";
-    case Module::kTime: return "step_embedding";
-    case Module::kAttention: return "attention";
-    case Module::kRouter: return "router";
-    case Module::kExpert: return "experts";
-    case Module::kDenseFfn: return "dense_ffn";
-    case Module::kNorm: return "layer_norms";
-    case Module::kHead: return "head";
-    case Module::kStats: return "statistics";
+    case Module::kVision:
+      return "vision";
+    case Module::kContext:
+      return "context";
+    case Module::kSkill:
+      return "skill_predictor";
+    case Module::kCondition:
+      return "skill_conditioning";
+    case Module::kAction:
+      return "action_tokens";
+    case Module::kTime:
+      return "step_embedding";
+    case Module::kAttention:
+      return "attention";
+    case Module::kRouter:
+      return "router";
+    case Module::kExpert:
+      return "experts";
+    case Module::kDenseFfn:
+      return "dense_ffn";
+    case Module::kNorm:
+      return "layer_norms";
+    case Module::kHead:
+      return "head";
+    case Module::kStats:
+      return "statistics";
   }
   return "?";
 }
 
 const char* to_string(TensorRole r) {
   switch (r) {
-    case TensorRole::kLinearWeight: return "linear_weight";
-    case TensorRole::kBias: return "bias";
-    case TensorRole::kNormWeight: return "norm_weight";
-    case TensorRole::kNormBias: return "norm_bias";
-    case TensorRole::kConvWeight: return "conv_weight";
-    case TensorRole::kEmbedding: return "embedding";
-    case TensorRole::kStatistic: return "statistic";
+    case TensorRole::kLinearWeight:
+      return "linear_weight";
+    case TensorRole::kBias:
+      return "bias";
+    case TensorRole::kNormWeight:
+      return "norm_weight";
+    case TensorRole::kNormBias:
+      return "norm_bias";
+    case TensorRole::kConvWeight:
+      return "conv_weight";
+    case TensorRole::kEmbedding:
+      return "embedding";
+    case TensorRole::kStatistic:
+      return "statistic";
   }
   return "?";
 }

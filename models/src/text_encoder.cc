@@ -38,8 +38,10 @@ std::vector<float> lexical_embedding(const std::string& text, int dim) {
     word.clear();
   };
   for (unsigned char c : text) {
-    if (std::isalnum(c)) word.push_back(static_cast<char>(std::tolower(c)));
-    else flush();
+    if (std::isalnum(c))
+      word.push_back(static_cast<char>(std::tolower(c)));
+    else
+      flush();
   }
   flush();
   double n = 0.0;

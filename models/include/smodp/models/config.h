@@ -28,40 +28,40 @@ struct ModelConfig {
   char name[kNameLen] = "unnamed";
 
   // Transformer denoiser.
-  int d_model = 64;        // D
-  int n_layers = 2;        // L
-  int n_heads = 4;         // heads of every attention (D % n_heads == 0)
-  int n_experts = 4;       // E
-  int top_k = 2;           // k
-  int expert_hidden = 128; // F
-  int router_hidden = 32;  // hidden width of the router MLP
+  int d_model = 64;                 // D
+  int n_layers = 2;                 // L
+  int n_heads = 4;                  // heads of every attention (D % n_heads == 0)
+  int n_experts = 4;                // E
+  int top_k = 2;                    // k
+  int expert_hidden = 128;          // F
+  int router_hidden = 32;           // hidden width of the router MLP
   float router_temperature = 1.0f;  // tau_r
   bool renormalize_gates = false;   // divide kept gates by their sum
   AttentionMode attention = AttentionMode::kBlock;
   RoutingMode routing = RoutingMode::kSkill;
 
   // Action chunk and proprioception.
-  int horizon = 10;      // H
-  int action_dim = 7;    // A
-  int proprio_dim = 9;   // P
-  int n_exec = 8;        // actions executed before replanning
+  int horizon = 10;     // H
+  int action_dim = 7;   // A
+  int proprio_dim = 9;  // P
+  int n_exec = 8;       // actions executed before replanning
 
   // Observation.
-  int n_views = 2;         // V cameras
-  int n_frames = 1;        // frames of history per camera
-  int image_size = 64;     // square images, pixels
-  int tokens_per_view = 4; // per camera and frame; a perfect square g*g
+  int n_views = 2;          // V cameras
+  int n_frames = 1;         // frames of history per camera
+  int image_size = 64;      // square images, pixels
+  int tokens_per_view = 4;  // per camera and frame; a perfect square g*g
   int cnn_stages = 2;
   int cnn_channels[kMaxCnnStages] = {8, 16, 0, 0, 0, 0};
   int gn_groups = 4;
 
   // Language / skills.
-  int text_dim = 32;       // U
-  int skill_hidden = 64;   // hidden width of the skill predictor's FFN
+  int text_dim = 32;      // U
+  int skill_hidden = 64;  // hidden width of the skill predictor's FFN
 
   // Diffusion.
-  int train_steps = 100;   // S_train
-  int infer_steps = 10;    // S (DDIM)
+  int train_steps = 100;  // S_train
+  int infer_steps = 10;   // S (DDIM)
   NoiseSchedule schedule = NoiseSchedule::kSquaredCosCapV2;
 
   // Training loss (DESIGN §3): L_diff + lb*L_lb + inter*InterCL + intra*IntraCL.

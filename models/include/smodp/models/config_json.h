@@ -27,6 +27,8 @@ std::vector<std::string> builtin_config_names();
 std::string builtin_config_json(const std::string& name);
 
 bool operator==(const ModelConfig& a, const ModelConfig& b);
-inline bool operator!=(const ModelConfig& a, const ModelConfig& b) { return !(a == b); }
+inline bool operator!=(const ModelConfig& a, const ModelConfig& b) {
+  return !(a == b);
+}
 
 }  // namespace smodp::models

@@ -20,11 +20,11 @@ inline constexpr int kTensorNameLen = 64;
 enum class TensorRole : uint8_t {
   kLinearWeight = 0,  // [out, in]; int8-quantisable
   kBias = 1,
-  kNormWeight = 2,    // LayerNorm / GroupNorm gamma
-  kNormBias = 3,      // LayerNorm / GroupNorm beta
+  kNormWeight = 2,  // LayerNorm / GroupNorm gamma
+  kNormBias = 3,    // LayerNorm / GroupNorm beta
   kConvWeight = 4,
-  kEmbedding = 5,     // learned positions, view embeddings, the skill query
-  kStatistic = 6,     // normalisation statistics (not trained)
+  kEmbedding = 5,  // learned positions, view embeddings, the skill query
+  kStatistic = 6,  // normalisation statistics (not trained)
 };
 
 // The part of the model a tensor belongs to, for per-module reports.

@@ -1,0 +1,89 @@
+#include "smodp/models/config_json.h"
+
+#include <gtest/gtest.h>
+
+#include "smodp/models/tensors.h"
+
+namespace smodp::models {
+namespace {
+
+std::string error_of(const std::string& json) {
+  try {
+    config_from_json(json);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(ConfigJson, BuiltinsLoadAndRoundTrip) {
+  const auto names = builtin_config_names();
+  ASSERT_EQ(names.size(), 4u);
+  for (const auto& n : names) {
+    const auto c = load_config(n);
+    EXPECT_EQ(std::string(c.name), n);
+    EXPECT_EQ(config_from_json(config_to_json(c)), c) << n;
+  }
+}
+
+TEST(ConfigJson, PaperScaleIsAbout400MParameters) {
+  const auto c = load_config("paper");
+  EXPECT_EQ(c.d_model, 1024);
+  EXPECT_EQ(c.n_layers, 6);
+  EXPECT_EQ(c.n_experts, 4);
+  EXPECT_EQ(c.top_k, 2);
+  EXPECT_EQ(c.horizon, 10);
+  const double p = static_cast<double>(parameter_count(c));
+  EXPECT_GT(p, 380e6);
+  EXPECT_LT(p, 430e6);
+}
+
+TEST(ConfigJson, AlohaIsBimanualWithFourCamerasOfThreeFrames) {
+  const auto c = load_config("aloha");
+  EXPECT_EQ(c.action_dim, 14);
+  EXPECT_EQ(c.n_views, 4);
+  EXPECT_EQ(c.n_frames, 3);
+}
+
+TEST(ConfigJson, UnknownKeyIsNamed) {
+  const auto e = error_of(R"({"d_modle": 64})");
+  EXPECT_NE(e.find("d_modle"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown"), std::string::npos) << e;
+}
+
+TEST(ConfigJson, InconsistentValuesAreNamed) {
+  EXPECT_NE(error_of(R"({"top_k": 5, "n_experts": 4})").find("top_k"), std::string::npos);
+  EXPECT_NE(error_of(R"({"d_model": 66, "n_heads": 4})").find("n_heads"), std::string::npos);
+  EXPECT_NE(error_of(R"({"tokens_per_view": 3})").find("tokens_per_view"), std::string::npos);
+  EXPECT_NE(error_of(R"({"attention": "sparse"})").find("attention"), std::string::npos);
+  EXPECT_NE(error_of(R"({"n_layers": "six"})").find("n_layers"), std::string::npos);
+  EXPECT_NE(error_of(R"({"infer_steps": 7})").find("infer_steps"), std::string::npos);
+  EXPECT_NE(error_of(R"({"image_size": 60})").find("image_size"), std::string::npos);
+  EXPECT_NE(error_of(R"({"cnn_channels": [6, 16]})").find("gn_groups"), std::string::npos);
+  EXPECT_NE(error_of(R"({"intra_layers": [5]})").find("intra_layers"), std::string::npos);
+  EXPECT_NE(error_of("[1, 2]").find("object"), std::string::npos);
+  EXPECT_NE(error_of("{").find("JSON"), std::string::npos);
+}
+
+TEST(ConfigJson, ModesParse) {
+  const auto c = config_from_json(
+      R"({"attention": "causal", "routing": "noise", "renormalize_gates": true,
+          "intra_layers": [0]})");
+  EXPECT_EQ(c.attention, AttentionMode::kCausal);
+  EXPECT_EQ(c.routing, RoutingMode::kNoise);
+  EXPECT_TRUE(c.renormalize_gates);
+  EXPECT_TRUE(c.intra_layer(0));
+  EXPECT_FALSE(c.intra_layer(1));
+}
+
+TEST(ConfigJson, MissingFileNamesBuiltins) {
+  try {
+    load_config("/nonexistent/x.json");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("tiny"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace smodp::models
