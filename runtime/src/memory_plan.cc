@@ -95,7 +95,8 @@ Status plan_memory(const models::ModelConfig& c, MemoryPlan* out) {
   p.floats("diff.eps", H * A);
   p.floats("diff.temb", 3 * D);
   if (!p.finish())
-    return Status::Error(ErrorCode::kInternal, "plan_memory: more than %d buffers", kMaxPlanBuffers);
+    return Status::Error(ErrorCode::kInternal, "plan_memory: more than %d buffers",
+                         kMaxPlanBuffers);
   return Status::Ok();
 }
 

@@ -8,13 +8,15 @@
 namespace smodp::cli {
 
 int run_init(int argc, char** argv) {
-  CLI::App app{"Write a randomly initialised checkpoint (safetensors, config stored inside), "
-               "initialised as the trainer does, so every config can be converted, run and "
-               "benchmarked before any training.",
-               "smodp init"};
+  CLI::App app{
+      "Write a randomly initialised checkpoint (safetensors, config stored inside), "
+      "initialised as the trainer does, so every config can be converted, run and "
+      "benchmarked before any training.",
+      "smodp init"};
   std::string config, out;
   uint64_t seed = 0;
-  app.add_option("--config,-c", config, "built-in config name (tiny, edge, paper, aloha) or JSON file")
+  app.add_option("--config,-c", config,
+                 "built-in config name (tiny, edge, paper, aloha) or JSON file")
       ->required();
   app.add_option("--seed", seed, "seed of the initialisation")->capture_default_str();
   app.add_option("-o,--out", out, "output checkpoint (.safetensors)")->required();

@@ -22,11 +22,11 @@ struct TensorRef {
   TensorType type;
   int rank;
   int64_t shape[4];
-  const uint8_t* data;   // F32: numel floats; I8: shape[0] rows of row_stride bytes
+  const uint8_t* data;  // F32: numel floats; I8: shape[0] rows of row_stride bytes
   size_t data_bytes;
-  const float* scales;   // I8 only: one per output row
-  uint32_t row_stride;   // I8 only: bytes per row, a multiple of 64
-  float max_abs_error;   // quantisation report (0 for F32)
+  const float* scales;  // I8 only: one per output row
+  uint32_t row_stride;  // I8 only: bytes per row, a multiple of 64
+  float max_abs_error;  // quantisation report (0 for F32)
   float rel_l2_error;
 
   const float* f32() const { return reinterpret_cast<const float*>(data); }

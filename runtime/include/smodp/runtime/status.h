@@ -13,7 +13,7 @@ enum class ErrorCode : int {
   kChecksumMismatch = 3,  // a data segment or the whole file fails its CRC
   kUnsupportedModel = 4,  // valid file this runtime cannot run (format or planner version)
   kArenaTooSmall = 5,
-  kBadObservation = 6,    // wrong image size or count, NaN/Inf proprio
+  kBadObservation = 6,  // wrong image size or count, NaN/Inf proprio
   kUnknownTask = 7,
   kInternal = 8,
 };
