@@ -1,6 +1,7 @@
 # runtime/: the allocation-free executor. Depends on models/ (core) and the generated schema
 # header only; builds with -fno-exceptions -fno-rtti.
-file(GLOB SMODP_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
+file(GLOB SMODP_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/kernels/*.cc)
 add_library(smodp_runtime STATIC ${SMODP_RUNTIME_SOURCES})
 target_include_directories(smodp_runtime PUBLIC include PRIVATE src)
 target_link_libraries(smodp_runtime PUBLIC smodp_models_core smodp_schema)

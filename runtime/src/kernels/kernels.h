@@ -1,0 +1,90 @@
+// Compute kernels of the executor: flat C-style functions, no exceptions, no heap, no locks,
+// no system calls. Each SIMD path has a scalar twin and matches it bit for bit:
+//
+// - int8 linear: the integer dot products are exact on every path (int32 accumulation of
+//   products bounded by 127*127), and the float epilogue below is one inline function shared
+//   by all paths, so the result cannot differ;
+// - float32 linear: one fixed summation order (8 interleaved partial sums, then a fixed
+//   tree) that the SIMD path reproduces lane for lane, compiled with -ffp-contract=off.
+#pragma once
+
+#include <cstdint>
+
+#include "smodp/runtime/kernels.h"
+
+namespace smodp::runtime::kernels {
+
+// Per-row symmetric int8 quantisation: s[r] = max|x[r]| / 127, q = nearbyint(x * (127 / max))
+// clamped to [-127, 127]; an all-zero row gives s = 0 and q = 0. Bytes cols..q_stride-1 of
+// every q row are zeroed, so q can feed linear_i8 with in = cols. A single implementation
+// serves every path. Non-finite inputs are the caller's problem (the executor checks its
+// observations); they produce some q in range, never undefined behaviour.
+void quantize_rows_i8(const float* x, int rows, int cols, int x_stride, int8_t* q, int q_stride,
+                      float* scales);
+
+// y[r][o] = v or y[r][o] + v (accumulate) with
+//   v = (float)acc * (sa[r] * sw[o]) (+ bias[o] if bias),  acc = sum_i qa[r][i] * w[o][i]
+// in int32. qa rows are qa_stride bytes, w rows w_stride bytes, both multiples of 64 and both
+// zero from `in` up to the next multiple of 64 (SIMD paths read that far). y rows are
+// y_stride floats. bias may be null. path must be supported (resolve_kernel_path); a path
+// this build does not carry runs the scalar code.
+void linear_i8(KernelPath path, const int8_t* qa, const float* sa, int rows, int qa_stride,
+               const int8_t* w, const float* sw, int w_stride, int in, int out, const float* bias,
+               float* y, int y_stride, bool accumulate);
+
+// y[r][o] = s or y[r][o] + s (accumulate), s = dot(x[r], w[o]) (+ bias[o] if bias), with w
+// row-major [out][in] (rows of `in` floats, no padding) and bias possibly null. The dot
+// product's order, the same on every path:
+//   p[j] = sum over i = j, j+8, j+16, ... < in of x[i]*w[i], each partial sum accumulated
+//          in increasing i, products rounded before the add (no fused multiply-add);
+//   dot  = ((p0 + p4) + (p2 + p6)) + ((p1 + p5) + (p3 + p7)).
+// The first form runs the portable code; the second may use the path's SIMD (same bits).
+void linear_f32(const float* x, int rows, int x_stride, const float* w, int in, int out,
+                const float* bias, float* y, int y_stride, bool accumulate);
+void linear_f32(KernelPath path, const float* x, int rows, int x_stride, const float* w, int in,
+                int out, const float* bias, float* y, int y_stride, bool accumulate);
+
+// The epilogue every int8 path uses, so the float expression is written once.
+inline void store_i8_result(int32_t acc, float sa, float sw, const float* bias, int o, float* y,
+                            bool accumulate) {
+  float v = static_cast<float>(acc) * (sa * sw);
+  if (bias) v = v + bias[o];
+  *y = accumulate ? *y + v : v;
+}
+
+// The order of the float32 dot product's final reduction, shared by all paths.
+inline float reduce_f32_partials(const float* p) {
+  return ((p[0] + p[4]) + (p[2] + p[6])) + ((p[1] + p[5]) + (p[3] + p[7]));
+}
+
+inline void store_f32_result(float dot, const float* bias, int o, float* y, bool accumulate) {
+  float v = bias ? dot + bias[o] : dot;
+  *y = accumulate ? *y + v : v;
+}
+
+// Per-path entry points (defined in their own files; the SIMD ones exist only where the
+// architecture has them). Same contract as linear_i8 / linear_f32.
+void linear_i8_scalar(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
+                      const float* sw, int w_stride, int in, int out, const float* bias, float* y,
+                      int y_stride, bool accumulate);
+void linear_f32_scalar(const float* x, int rows, int x_stride, const float* w, int in, int out,
+                       const float* bias, float* y, int y_stride, bool accumulate);
+#if defined(__x86_64__)
+void linear_i8_avx2(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
+                    const float* sw, int w_stride, int in, int out, const float* bias, float* y,
+                    int y_stride, bool accumulate);
+void linear_i8_avx512vnni(const int8_t* qa, const float* sa, int rows, int qa_stride,
+                          const int8_t* w, const float* sw, int w_stride, int in, int out,
+                          const float* bias, float* y, int y_stride, bool accumulate);
+void linear_f32_avx2(const float* x, int rows, int x_stride, const float* w, int in, int out,
+                     const float* bias, float* y, int y_stride, bool accumulate);
+#endif
+#if defined(__aarch64__)
+void linear_i8_neondot(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
+                       const float* sw, int w_stride, int in, int out, const float* bias, float* y,
+                       int y_stride, bool accumulate);
+void linear_f32_neon(const float* x, int rows, int x_stride, const float* w, int in, int out,
+                     const float* bias, float* y, int y_stride, bool accumulate);
+#endif
+
+}  // namespace smodp::runtime::kernels
