@@ -90,6 +90,10 @@ Status load_model(const void* data, size_t size, ModelView* out, const LoadOptio
 // rest, so a caller can size the arena before loading.
 Status peek_arena_bytes(const void* data, size_t size, uint64_t* arena_bytes);
 
+// CRC-32C of a whole .smodp file with the 4 bytes of Model.file_crc (at file offset
+// `crc_offset`) taken as zero: what Model.file_crc stores. The converter uses the same function.
+uint32_t file_crc32c(const void* data, size_t size, uint64_t crc_offset);
+
 inline constexpr uint32_t kFormatVersion = 1;
 
 }  // namespace smodp::runtime
