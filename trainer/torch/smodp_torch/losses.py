@@ -1,0 +1,76 @@
+"""The training loss of docs/model.md §10: L_diff, L_lb, the top-m weights, InterCL, IntraCL."""
+
+import math
+
+import numpy as np
+import torch
+
+from .model import unit
+
+
+def keep_count(keep_ratio, batch):
+    """m = ceil(rho (B - 1)), evaluated in float32 as the C++ trainer does (rho is float32)."""
+    return int(math.ceil(float(np.float32(keep_ratio) * np.float32(batch - 1))))
+
+
+def contrast_weights(u, keep_ratio):
+    """w [B, B] from unit skill embeddings u [B, U] (no gradient)."""
+    u = u.detach()
+    B = u.shape[0]
+    d = (u @ u.T).clamp_min(0.0)
+    d.fill_diagonal_(0.0)
+    m = min(keep_count(keep_ratio, B), B)
+    w = torch.zeros_like(d)
+    if m > 0:
+        # Stable descending sort: among equal d_ij the lower j is kept.
+        idx = torch.sort(d, dim=1, descending=True, stable=True).indices[:, :m]
+        w.scatter_(1, idx, d.gather(1, idx))
+    return w
+
+
+def weighted_ce(logits, w):
+    """-mean_i (1/sum_j w_ij) sum_j w_ij log softmax_j(logits_i), over rows with sum w > 0."""
+    logp = torch.log_softmax(logits, dim=1)
+    s = w.sum(1)
+    valid = s > 0
+    if not bool(valid.any()):
+        return logits.sum() * 0.0
+    rows = -(w * logp).sum(1)[valid] / s[valid]
+    return rows.mean()
+
+
+def inter_cl(z_hat, u, w, tau_c):
+    return weighted_ce(unit(z_hat) @ u.T / tau_c, w)
+
+
+def intra_cl(cfg, logits, w):
+    """logits: per layer broadcast Psi [B, T, E]; averaged over cfg's intra layers."""
+    terms = [weighted_ce((lambda r: r @ r.T)(unit(psi.reshape(psi.shape[0], -1)))
+                         / cfg.contrastive_temperature, w)
+             for l, psi in enumerate(logits) if cfg.intra_layer(l)]
+    return torch.stack(terms).mean() if terms else None
+
+
+def load_balance(cfg, probs, kept):
+    """E sum_e f_e P_e per layer over all B*T tokens, averaged over layers."""
+    terms = []
+    for p, k in zip(probs, kept):
+        E = p.shape[-1]
+        p2, k2 = p.reshape(-1, E), k.reshape(-1, E)
+        f = k2.to(p.dtype).sum(0) / (k2.shape[0] * cfg.top_k)  # a count: carries no gradient
+        terms.append(E * (f * p2.mean(0)).sum())
+    return torch.stack(terms).mean() if terms else None
+
+
+def total_loss(cfg, out, eps, skill):
+    """Returns (total, terms dict of 0-dim tensors: diff, lb, inter, intra)."""
+    zero = out["eps_hat"].sum() * 0.0
+    diff = ((out["eps_hat"] - eps) ** 2).mean()
+    w = contrast_weights(skill, cfg.keep_ratio)
+    inter = inter_cl(out["z_hat"], skill, w, cfg.contrastive_temperature)
+    lb = load_balance(cfg, out["probs"], out["kept"]) if cfg.has_moe else None
+    intra = intra_cl(cfg, out["logits"], w) if cfg.has_moe else None
+    lb = zero if lb is None else lb
+    intra = zero if intra is None else intra
+    total = diff + cfg.lambda_lb * lb + cfg.lambda_inter * inter + cfg.lambda_intra * intra
+    return total, {"diff": diff, "lb": lb, "inter": inter, "intra": intra}
