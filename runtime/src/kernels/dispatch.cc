@@ -7,7 +7,7 @@
 #include "kernels/kernels.h"
 #include "smodp/runtime/kernels.h"
 
-#define SMODP_KERNELS_SIMD 0
+#define SMODP_KERNELS_SIMD 1
 
 #if defined(__aarch64__) && defined(__linux__)
 #include <asm/hwcap.h>

@@ -1,0 +1,78 @@
+// Helpers shared by the kernel tests: padded int8 matrices, random fills, bitwise compares.
+#pragma once
+
+#include <cstdint>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "smodp/runtime/kernels.h"
+
+namespace smodp::runtime::kernels::testing {
+
+inline int round_up(int v, int m) {
+  return (v + m - 1) / m * m;
+}
+
+// Every SIMD path; a test instantiated over these skips the ones this CPU cannot run.
+inline const KernelPath kSimdPaths[] = {KernelPath::kAvx2, KernelPath::kAvx512Vnni,
+                                        KernelPath::kNeonDot};
+
+struct I8Matrix {
+  int rows = 0, cols = 0, stride = 0;
+  std::vector<int8_t> data;  // rows * stride, zero padded
+  std::vector<float> scales;
+  I8Matrix(int r, int c, int extra_stride = 0)
+      : rows(r),
+        cols(c),
+        stride(round_up(c, 64) + extra_stride),
+        data(size_t(r) * stride, 0),
+        scales(r, 0.0f) {}
+  int8_t* row(int r) { return data.data() + size_t(r) * stride; }
+};
+
+// Values uniform in [-127, 127]; row kinds: 0 random, 1 all +127, 2 all -127, 3 zero,
+// 4 alternating +-127.
+inline void fill_row(I8Matrix* m, int r, int kind, std::mt19937* rng) {
+  std::uniform_int_distribution<int> d(-127, 127);
+  for (int i = 0; i < m->cols; ++i) {
+    int v = 0;
+    switch (kind) {
+      case 0:
+        v = d(*rng);
+        break;
+      case 1:
+        v = 127;
+        break;
+      case 2:
+        v = -127;
+        break;
+      case 3:
+        v = 0;
+        break;
+      default:
+        v = (i & 1) ? 127 : -127;
+    }
+    m->row(r)[i] = static_cast<int8_t>(v);
+  }
+}
+
+inline std::vector<float> random_floats(size_t n, float lo, float hi, std::mt19937* rng) {
+  std::uniform_real_distribution<float> d(lo, hi);
+  std::vector<float> v(n);
+  for (float& x : v) x = d(*rng);
+  return v;
+}
+
+inline bool bitwise_equal(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+// Index of the first differing float, or -1.
+inline long first_difference(const std::vector<float>& a, const std::vector<float>& b) {
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i)
+    if (std::memcmp(&a[i], &b[i], sizeof(float)) != 0) return long(i);
+  return a.size() == b.size() ? -1 : long(std::min(a.size(), b.size()));
+}
+
+}  // namespace smodp::runtime::kernels::testing
