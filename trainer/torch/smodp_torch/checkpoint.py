@@ -9,7 +9,7 @@ import torch
 
 from . import config as config_mod
 from . import safetensors
-from .diffusion import noise_word
+from .diffusion import GOLDEN
 from .model import SMoDP
 from .tensors import (BIAS, CONV_WEIGHT, EMBEDDING, LINEAR_WEIGHT, NORM_BIAS, NORM_WEIGHT,
                       STATISTIC, tensor_list)
@@ -57,13 +57,15 @@ def init_tensors(cfg, seed):
     counter = [0]
 
     def uniform(n):
-        # Vectorising the words is not worth it here: tiny configs are all tests init.
-        out = np.empty(n, dtype=np.float64)
-        c = counter[0]
-        for i in range(n):
-            out[i] = (noise_word(seed, c + i) >> 11) * 2.0 ** -53
-        counter[0] = c + n
-        return out
+        # noise_word vectorised: numpy's uint64 arithmetic wraps modulo 2^64 like C++.
+        c = np.arange(counter[0], counter[0] + n, dtype=np.uint64)
+        counter[0] += n
+        with np.errstate(over="ignore"):
+            z = np.uint64(seed) + (c + np.uint64(1)) * np.uint64(GOLDEN)
+            z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+            z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+            z = z ^ (z >> np.uint64(31))
+        return (z >> np.uint64(11)).astype(np.float64) * 2.0 ** -53
 
     out, fan_in = {}, 1
     for s in tensor_list(cfg):
@@ -80,11 +82,12 @@ def init_tensors(cfg, seed):
         elif s.role == NORM_BIAS:
             v = np.zeros(n, np.float32)
         elif s.role == EMBEDDING:
+            u = uniform(2 * n)
             v = np.empty(n, np.float32)
+            # libm's log and cos (math module), as the C++ code calls them.
             for i in range(n):
-                u1 = 1.0 - uniform(1)[0]
-                u2 = uniform(1)[0]
-                v[i] = 0.02 * (math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2))
+                r = math.sqrt(-2.0 * math.log(1.0 - u[2 * i]))
+                v[i] = 0.02 * (r * math.cos(2.0 * math.pi * u[2 * i + 1]))
         else:
             fill = {"norm.image_mean": 0.5, "norm.image_std": 0.25, "norm.proprio_std": 1.0,
                     "norm.action_min": -1.0, "norm.action_max": 1.0}.get(s.name, 0.0)
