@@ -189,9 +189,12 @@ class Losses(unittest.TestCase):
         self.assertAlmostEqual(float(full), float(three), places=6)
         self.assertEqual(float(losses.weighted_ce(logits, torch.zeros(4, 4))), 0.0)
 
-    def test_m_uses_float32_keep_ratio(self):
-        self.assertEqual(losses.keep_count(0.1, 11), 1)  # 0.1f * 10 rounds to 1.0f
-        self.assertEqual(losses.keep_count(0.1, 12), 2)
+    def test_keep_count_absorbs_float32_rounding(self):
+        rho = config.load("tiny").keep_ratio  # 0.1f = 0.10000000149
+        self.assertEqual(losses.keep_count(rho, 11), 1)
+        self.assertEqual(losses.keep_count(rho, 12), 2)
+        self.assertEqual(losses.keep_count(rho, 1), 0)
+        self.assertEqual(losses.keep_count(1.0, 5), 4)
 
     def test_top_k_ties_go_to_the_lower_index(self):
         p = torch.tensor([[0.25, 0.25, 0.25, 0.25], [0.1, 0.4, 0.1, 0.4]])

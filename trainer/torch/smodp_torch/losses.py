@@ -2,15 +2,17 @@
 
 import math
 
-import numpy as np
 import torch
 
 from .model import unit
 
 
 def keep_count(keep_ratio, batch):
-    """m = ceil(rho (B - 1)), evaluated in float32 as the C++ trainer does (rho is float32)."""
-    return int(math.ceil(float(np.float32(keep_ratio) * np.float32(batch - 1))))
+    """m = ceil(rho (B - 1) - 1e-4), in [0, B - 1]; the tolerance absorbs the float32
+    rounding of rho (0.1f * 10 is 1.0000000149), as in the C++ trainer."""
+    if batch < 2:
+        return 0
+    return max(0, min(batch - 1, int(math.ceil(float(keep_ratio) * (batch - 1) - 1e-4))))
 
 
 def contrast_weights(u, keep_ratio):
