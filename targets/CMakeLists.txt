@@ -1,0 +1,3 @@
+if(SMODP_BUILD_SIM)
+  add_subdirectory(sim)
+endif()

@@ -1,0 +1,97 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "smodp/sim/env.h"
+#include "smodp/sim/expert.h"
+#include "smodp/sim/tasks.h"
+
+namespace smodp::sim {
+namespace {
+
+// Runs the scripted expert on a task to the end; returns whether it succeeded.
+bool run_expert(const Suite& s, int task, int state, int* steps = nullptr) {
+  SimEnv env(s.tasks[task], 0);
+  env.reset(initial_state(s, task, state));
+  ScriptedExpert ex(s.tasks[task], 17 + state);
+  float a[7];
+  while (!env.done()) {
+    ex.act(env, a);
+    env.step(a);
+  }
+  if (steps) *steps = env.steps();
+  return env.success();
+}
+
+TEST(Suites, HaveTasksAndSkills) {
+  for (const auto& n : suite_names()) {
+    const auto s = make_suite(n);
+    EXPECT_GE(s.tasks.size(), 10u) << n;
+    for (const auto& t : s.tasks) {
+      EXPECT_EQ(t.skill_labels().size(), 4 * t.goals.size());
+      EXPECT_FALSE(t.instruction.empty());
+    }
+  }
+  EXPECT_THROW(make_suite("nope"), std::invalid_argument);
+}
+
+TEST(Suites, OodCombinationsAreUnseenInMulti) {
+  const auto multi = make_suite("multi"), ood = make_suite("ood");
+  for (const auto& t : ood.tasks)
+    for (const auto& m : multi.tasks) EXPECT_NE(t.instruction, m.instruction);
+}
+
+TEST(InitialStates, AreFixedAndDistinct) {
+  const auto s = make_suite("multi");
+  const auto a = initial_state(s, 0, 3), b = initial_state(s, 0, 3), c = initial_state(s, 0, 4);
+  EXPECT_EQ(a.object_xy_yaw, b.object_xy_yaw);
+  EXPECT_NE(a.object_xy_yaw, c.object_xy_yaw);
+}
+
+TEST(Expert, SolvesMultiTasks) {
+  const auto s = make_suite("multi");
+  int ok = 0, n = 0;
+  for (size_t t = 0; t < s.tasks.size(); ++t)
+    for (int k = 0; k < 2; ++k) {
+      int steps = 0;
+      const bool success = run_expert(s, static_cast<int>(t), k, &steps);
+      ok += success;
+      ++n;
+      if (!success) ADD_FAILURE() << s.tasks[t].name << " state " << k << " failed after " << steps;
+    }
+  EXPECT_EQ(ok, n);
+}
+
+TEST(Expert, SolvesLongTasks) {
+  const auto s = make_suite("long");
+  for (size_t t = 0; t < 3; ++t)
+    EXPECT_TRUE(run_expert(s, static_cast<int>(t), 0)) << s.tasks[t].name;
+}
+
+TEST(Env, DoingNothingDoesNotSucceed) {
+  const auto s = make_suite("multi");
+  SimEnv env(s.tasks[0], 0);
+  env.reset(initial_state(s, 0, 0));
+  const float zero[7] = {0, 0, 0, 0, 0, 0, -1};
+  for (int i = 0; i < 40; ++i) env.step(zero);
+  EXPECT_FALSE(env.success());
+}
+
+TEST(Env, RendersBothCameras) {
+  const auto s = make_suite("multi");
+  SimEnv env(s.tasks[0], 64);
+  env.reset(initial_state(s, 0, 0));
+  Observation o;
+  env.observe(&o);
+  ASSERT_EQ(o.agentview.size(), 64u * 64 * 3);
+  ASSERT_EQ(o.eye_in_hand.size(), 64u * 64 * 3);
+  // Not a blank frame: the scene has several distinct colours.
+  long var = 0;
+  for (size_t i = 3; i < o.agentview.size(); i += 3)
+    var += std::abs(o.agentview[i] - o.agentview[i - 3]);
+  EXPECT_GT(var, 1000);
+  EXPECT_NEAR(o.joint_states[3], 1.0f, 1e-3);  // the hand starts level
+}
+
+}  // namespace
+}  // namespace smodp::sim
