@@ -1,0 +1,77 @@
+// Demonstrations in LIBERO's HDF5 layout (DESIGN §4, docs/data.md): one file holds the group
+// data/ with demos data/demo_<i>/{obs/<camera>, obs/<proprio keys>, actions, dones}.
+//
+// Everything is read into memory once (uint8 images, float proprio and actions), so sampling
+// a batch never touches the disk.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "smodp/models/config.h"
+
+namespace smodp::trainer {
+
+// Any problem with the demonstrations; the message names the file and, where it applies,
+// the demo and the key.
+struct DataError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+inline constexpr double kDefaultControlFreq = 20.0;
+
+struct DataOptions {
+  // obs/ keys of the cameras, in view order (view 0 first). LIBERO's two cameras by default;
+  // ALOHA-style robots list theirs (e.g. cam_high, cam_low, cam_left_wrist, cam_right_wrist).
+  std::vector<std::string> view_keys = {"agentview_rgb", "eye_in_hand_rgb"};
+  // obs/ keys concatenated (in order) into the proprio vector; each (T, n) or (T,).
+  std::vector<std::string> proprio_keys = {"joint_states", "gripper_states"};
+  // Used when a file does not state its control frequency.
+  double default_control_freq = kDefaultControlFreq;
+  // > 0: use this frequency for every file, whatever the file says.
+  double control_freq_override = 0.0;
+};
+
+struct Demo {
+  std::string file;         // path of the HDF5 file
+  std::string file_stem;    // file name without directory and extension
+  std::string name;         // "demo_<i>"
+  int index = 0;            // i
+  std::string instruction;  // problem_info["language_instruction"]
+  double control_freq = kDefaultControlFreq;
+  int length = 0;                           // T
+  int image_size = 0;                       // S
+  int proprio_dim = 0;                      // P
+  int action_dim = 0;                       // A
+  std::vector<std::vector<uint8_t>> views;  // per view: [T][S][S][3] RGB
+  std::vector<float> proprio;               // [T][P]
+  std::vector<float> actions;               // [T][A]
+
+  // The key of this demo in an annotation file: "<file stem>/demo_<i>".
+  std::string key() const { return file_stem + "/" + name; }
+  // "<file>:demo_<i>" for error messages.
+  std::string where() const { return file + ":" + name; }
+  const uint8_t* image(int view, int t) const {
+    return views[view].data() + static_cast<size_t>(t) * image_size * image_size * 3;
+  }
+  int n_views() const { return static_cast<int>(views.size()); }
+};
+
+// --data arguments: a directory contributes every *.hdf5 / *.h5 inside it (not recursive),
+// a file itself. The result is sorted, so the sample order does not depend on the order the
+// file system lists a directory in. Throws DataError if a path does not exist or nothing is
+// found.
+std::vector<std::string> expand_data_paths(const std::vector<std::string>& args);
+
+// Reads every demo of one file, in numeric order of <i>. If `cfg` is given, the data must
+// fit it (views, image size, proprio and action dims).
+std::vector<Demo> read_demo_file(const std::string& path, const DataOptions& opts,
+                                 const models::ModelConfig* cfg = nullptr);
+
+// All demos of all files, files in the order given.
+std::vector<Demo> read_demos(const std::vector<std::string>& files, const DataOptions& opts,
+                             const models::ModelConfig* cfg = nullptr);
+
+}  // namespace smodp::trainer

@@ -1,0 +1,85 @@
+// The training set (demos + per-step skill labels + embeddings), its normalisation
+// statistics, and the seeded minibatch sampler (docs/data.md).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "smodp/models/config.h"
+#include "smodp/trainer/annotations.h"
+#include "smodp/trainer/batch.h"
+#include "smodp/trainer/data.h"
+#include "smodp/trainer/embeddings.h"
+#include "smodp/trainer/model.h"
+
+namespace smodp::trainer {
+
+struct TrainingSet {
+  std::vector<Demo> demos;
+  std::vector<std::vector<SkillSegment>> segments;  // per demo
+  std::vector<std::vector<int>> step_label;         // per demo, per step: index into labels
+  std::vector<std::string> labels;                  // distinct skill labels, sorted
+  std::vector<std::vector<float>> label_unit;       // norm(embedding) per label
+  std::vector<std::string> tasks;                   // distinct instructions, sorted
+  std::vector<std::vector<float>> task_embedding;   // goal embedding per task (as given)
+  std::vector<int> demo_task;                       // per demo: index into tasks
+  int64_t total_steps() const;
+};
+
+// Joins demos with their annotations and embeddings. Every demo must be annotated (error
+// naming the demo and the keys tried otherwise).
+TrainingSet build_training_set(std::vector<Demo> demos, const AnnotationSet& annotations,
+                               const EmbeddingTable& embeddings,
+                               double end_tolerance_s = kDefaultEndToleranceS);
+
+struct NormStats {
+  float image_mean[3] = {0.5f, 0.5f, 0.5f};
+  float image_std[3] = {0.25f, 0.25f, 0.25f};
+  std::vector<float> proprio_mean, proprio_std, action_min, action_max;
+};
+
+// Image mean/std per channel over up to `max_frames` frames per view spread evenly over the
+// whole set (every pixel of those frames); proprio mean/std (population) and action min/max
+// over every step.
+NormStats compute_stats(const TrainingSet& set, int max_frames = 256);
+void write_stats(const NormStats& s, TensorMap* params);
+NormStats read_stats(const TensorMap& params);
+
+// Random-shift augmentation: pad by this many pixels (replicating the border), crop back.
+inline constexpr int kShiftPad = 4;
+
+// Minibatches as a pure function of (seed, step, batch size), so a resumed run draws exactly
+// the batches an uninterrupted one would. Samples (demo, t) without replacement within an
+// epoch (a seeded permutation of every step of every demo per epoch); all per-sample
+// randomness (shift, diffusion step, noise) comes from a counter-based stream keyed by
+// (seed, step, sample).
+class Sampler {
+ public:
+  Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const NormStats& stats,
+          uint64_t seed, bool augment = true);
+  void sample(int64_t step, int batch_size, Batch* out);
+
+  // The (demo, t) the sampler uses for global position p = step * B + b.
+  std::pair<int, int> item(int64_t position);
+
+ private:
+  const std::vector<uint32_t>& permutation(int64_t epoch);
+
+  const TrainingSet& set_;
+  models::ModelConfig cfg_;
+  NormStats stats_;
+  uint64_t seed_;
+  bool augment_;
+  std::vector<std::pair<int, int>> items_;
+  int64_t perm_epoch_ = -1;
+  std::vector<uint32_t> perm_;
+};
+
+// Fills one sample's images (all views and frames) for demo d at step t with the given crop
+// offsets per view (0..2*kShiftPad; kShiftPad = no shift). Exposed for tests.
+void fill_images(const Demo& d, int t, int n_frames, const int* off_x, const int* off_y,
+                 float* out);
+
+}  // namespace smodp::trainer
