@@ -1,0 +1,185 @@
+// The executor's small ops and the linear dispatch onto the kernels.
+#include <cmath>
+#include <cstring>
+
+#include "executor.h"
+#include "kernels/kernels.h"
+
+namespace smodp::runtime::exec {
+
+TensorIndex::TensorIndex(const models::ModelConfig& c) {
+  // Stages before the last carry a down-sampling conv and its norm (12 tensors), the last 8.
+  int i = stage(c.cnn_stages - 1) + 8;
+  vision_proj = i;
+  view_embed = i + 2;
+  ctx_proprio = i + 3;
+  ctx_goal = i + 5;
+  ctx_pos = i + 7;
+  skill_query = i + 8;
+  skill_norm = i + 9;
+  skill_q = i + 11;
+  skill_k = i + 13;
+  skill_v = i + 15;
+  skill_o = i + 17;
+  skill_fc1 = i + 19;
+  skill_fc2 = i + 21;
+  cond_c = i + 23;
+  cond_z = i + 25;
+  act_in = i + 27;
+  act_pos = i + 29;
+  time_fc1 = i + 30;
+  time_fc2 = i + 32;
+  layer0 = i + 34;
+  n_experts = c.has_moe() ? c.n_experts : 0;
+  layer_stride = 16 + 4 * n_experts;
+  head_norm = layer(c.n_layers);
+  head_out = head_norm + 2;
+}
+
+namespace {
+
+float* fptr(const MemoryPlan& plan, uint8_t* arena, const char* name, bool* ok) {
+  const PlanBuffer* b = plan.find(name);
+  if (!b) {
+    *ok = false;
+    return nullptr;
+  }
+  return reinterpret_cast<float*>(arena + b->offset);
+}
+
+}  // namespace
+
+bool Buffers::bind(const MemoryPlan& plan, uint8_t* arena) {
+  bool ok = true;
+  auto f = [&](const char* name) { return fptr(plan, arena, name, &ok); };
+  refs = reinterpret_cast<TensorRef*>(f("weights.refs"));
+  image = f("vision.image");
+  fmap_a = f("vision.fmap_a");
+  fmap_b = f("vision.fmap_b");
+  fmap_c = f("vision.fmap_c");
+  cells = f("vision.cells");
+  ctx = f("ctx.tokens");
+  skill_norm = f("skill.norm");
+  skill_kv = f("skill.kv");
+  skill_vec = f("skill.vec");
+  cond = f("cond.vec");
+  temb = f("diff.temb");
+  h = f("seq.h");
+  x = f("seq.x");
+  y = f("seq.y");
+  q = f("seq.q");
+  attn = f("seq.attn");
+  scores = f("seq.scores");
+  kv = f("cache.kv");
+  router_hidden = f("router.hidden");
+  router_logits = f("router.logits");
+  gates = f("router.gates");
+  tokens = reinterpret_cast<int32_t*>(f("router.tokens"));
+  expert_in = f("expert.in");
+  expert_hidden = f("expert.hidden");
+  expert_out = f("expert.out");
+  qact = reinterpret_cast<int8_t*>(f("quant.act"));
+  qscales = f("quant.scales");
+  diff_x = f("diff.x");
+  diff_eps = f("diff.eps");
+  abar = reinterpret_cast<double*>(f("diff.abar"));
+  steps = reinterpret_cast<int32_t*>(f("diff.steps"));
+  out_actions = f("out.actions");
+  out_experts = reinterpret_cast<int32_t*>(f("out.experts"));
+  out_gates = f("out.gates");
+  out_logits = f("out.logits");
+  const PlanBuffer* qa = plan.find("quant.act");
+  const PlanBuffer* qs = plan.find("quant.scales");
+  // quant.act holds one row per quant.scales entry.
+  qact_stride = qa && qs && qs->size >= 4 ? static_cast<int>(qa->size / (qs->size / 4)) : 0;
+  return ok && qact_stride > 0 && qact_stride % 64 == 0;
+}
+
+void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, int y_stride,
+                  bool accumulate) const {
+  const TensorRef& t = w[index];
+  const float* bias = w[index + 1].f32();
+  const int out = static_cast<int>(t.shape[0]), in = static_cast<int>(t.shape[1]);
+  if (t.type == TensorType::kF32) {
+    kernels::linear_f32(path, x, rows, x_stride, t.f32(), in, out, bias, y, y_stride, accumulate);
+    return;
+  }
+  // int8 weights: quantise the activation rows per token, in blocks of the plan's row count.
+  const int max_rows = static_cast<int>(c.total_tokens() + 1);
+  for (int r0 = 0; r0 < rows; r0 += max_rows) {
+    const int n = rows - r0 < max_rows ? rows - r0 : max_rows;
+    const float* xr = x + static_cast<long>(r0) * x_stride;
+    kernels::quantize_rows_i8(xr, n, in, x_stride, b.qact, b.qact_stride, b.qscales);
+    kernels::linear_i8(path, b.qact, b.qscales, n, b.qact_stride, t.i8(), t.scales,
+                       static_cast<int>(t.row_stride), in, out, bias,
+                       y + static_cast<long>(r0) * y_stride, y_stride, accumulate);
+  }
+}
+
+void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta,
+                float* y) {
+  for (int r = 0; r < rows; ++r) {
+    const float* xr = x + static_cast<long>(r) * dim;
+    float* yr = y + static_cast<long>(r) * dim;
+    // Statistics in double: two passes, so wide rows lose nothing to cancellation.
+    double mean = 0.0;
+    for (int i = 0; i < dim; ++i) mean += xr[i];
+    mean /= dim;
+    double var = 0.0;
+    for (int i = 0; i < dim; ++i) {
+      const double d = xr[i] - mean;
+      var += d * d;
+    }
+    var /= dim;
+    const float m = static_cast<float>(mean);
+    const float inv = static_cast<float>(1.0 / std::sqrt(var + 1e-5));
+    for (int i = 0; i < dim; ++i) yr[i] = (xr[i] - m) * inv * gamma[i] + beta[i];
+  }
+}
+
+void gelu_inplace(float* x, int n) {
+  for (int i = 0; i < n; ++i) x[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));
+}
+
+void softmax_inplace(float* x, int n) {
+  float m = x[0];
+  for (int i = 1; i < n; ++i) m = x[i] > m ? x[i] : m;
+  float sum = 0.0f;
+  for (int i = 0; i < n; ++i) {
+    x[i] = std::exp(x[i] - m);
+    sum += x[i];
+  }
+  const float inv = 1.0f / sum;
+  for (int i = 0; i < n; ++i) x[i] *= inv;
+}
+
+void top_k_gates(const float* logits, int n_experts, int top_k, float temperature, bool renormalize,
+                 int32_t* experts, float* gates, float* dense_gates) {
+  float p[models::kMaxExperts];
+  for (int e = 0; e < n_experts; ++e) p[e] = logits[e] / temperature;
+  softmax_inplace(p, n_experts);
+  bool taken[models::kMaxExperts] = {};
+  for (int j = 0; j < top_k; ++j) {
+    int best = -1;
+    for (int e = 0; e < n_experts; ++e)  // strict '>' keeps the lower index on ties
+      if (!taken[e] && (best < 0 || p[e] > p[best])) best = e;
+    taken[best] = true;
+  }
+  float kept = 0.0f;
+  int j = 0;
+  for (int e = 0; e < n_experts; ++e)
+    if (taken[e]) {
+      experts[j] = e;
+      gates[j] = p[e];
+      kept += p[e];
+      ++j;
+    }
+  if (renormalize && kept > 0.0f)
+    for (int i = 0; i < top_k; ++i) gates[i] /= kept;
+  if (dense_gates) {
+    for (int e = 0; e < n_experts; ++e) dense_gates[e] = 0.0f;
+    for (int i = 0; i < top_k; ++i) dense_gates[experts[i]] = gates[i];
+  }
+}
+
+}  // namespace smodp::runtime::exec

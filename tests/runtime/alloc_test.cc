@@ -1,0 +1,157 @@
+// act() must not touch the heap: this binary replaces operator new/delete and malloc & co with
+// counting versions and runs many chunks of every mode.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+#include "smodp/runtime/policy.h"
+#include "test_model.h"
+
+#if defined(__SANITIZE_ADDRESS__)
+#define SMODP_COUNT_ALLOCS 0  // the sanitizer owns malloc
+#else
+#define SMODP_COUNT_ALLOCS 1
+#endif
+
+namespace {
+std::atomic<bool> g_counting{false};
+std::atomic<long> g_allocs{0};
+inline void note() {
+  if (g_counting.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
+}
+}  // namespace
+
+#if SMODP_COUNT_ALLOCS
+extern "C" {
+void* __libc_malloc(size_t);
+void* __libc_calloc(size_t, size_t);
+void* __libc_realloc(void*, size_t);
+void* __libc_memalign(size_t, size_t);
+void __libc_free(void*);
+
+void* malloc(size_t n) {
+  note();
+  return __libc_malloc(n);
+}
+void* calloc(size_t a, size_t b) {
+  note();
+  return __libc_calloc(a, b);
+}
+void* realloc(void* p, size_t n) {
+  note();
+  return __libc_realloc(p, n);
+}
+void free(void* p) {
+  __libc_free(p);
+}
+void* aligned_alloc(size_t al, size_t n) {
+  note();
+  return __libc_memalign(al, n);
+}
+int posix_memalign(void** out, size_t al, size_t n) {
+  note();
+  *out = __libc_memalign(al, n);
+  return *out ? 0 : 12;
+}
+}
+
+void* operator new(size_t n) {
+  note();
+  if (void* p = __libc_malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](size_t n) {
+  return operator new(n);
+}
+void* operator new(size_t n, std::align_val_t al) {
+  note();
+  if (void* p = __libc_memalign(static_cast<size_t>(al), n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](size_t n, std::align_val_t al) {
+  return operator new(n, al);
+}
+void operator delete(void* p) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p) noexcept {
+  __libc_free(p);
+}
+void operator delete(void* p, size_t) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p, size_t) noexcept {
+  __libc_free(p);
+}
+void operator delete(void* p, std::align_val_t) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p, std::align_val_t) noexcept {
+  __libc_free(p);
+}
+void operator delete(void* p, size_t, std::align_val_t) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p, size_t, std::align_val_t) noexcept {
+  __libc_free(p);
+}
+#endif
+
+namespace smodp::runtime {
+namespace {
+
+void noop_noise(void*, const float*, int, int) {}
+void noop_step(void*, int, int, const float*, const float*, int, int) {}
+
+TEST(Alloc, CountingReallyCounts) {
+  if (!SMODP_COUNT_ALLOCS) GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
+  g_allocs = 0;
+  g_counting = true;
+  auto* v = new std::vector<int>(100);
+  g_counting = false;
+  delete v;
+  EXPECT_GE(g_allocs.load(), 2);
+}
+
+TEST(Alloc, ActNeverAllocates) {
+  if (!SMODP_COUNT_ALLOCS) GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
+  for (auto a : {models::AttentionMode::kBlock, models::AttentionMode::kFull})
+    for (auto rt :
+         {models::RoutingMode::kSkill, models::RoutingMode::kNoise, models::RoutingMode::kDense})
+      for (auto q : {testing::Quant::kNone, testing::Quant::kExperts, testing::Quant::kAll}) {
+        auto c = testing::tiny_config();
+        c.attention = a;
+        c.routing = rt;
+        testing::TestModel m(c, q);
+        auto arena = testing::aligned_bytes(m.arena_bytes());
+        TraceSink sink;
+        sink.on_noise = noop_noise;
+        sink.on_step = noop_step;
+        PolicyOptions o;
+        o.trace = &sink;
+        Policy p;
+        ASSERT_TRUE(Policy::create(m.weights(), arena.get(), m.arena_bytes(), o, &p).ok());
+        testing::TestObservation obs(c);
+        const Observation ov = obs.view(c);
+        ActResult r;
+        Status s;
+        g_allocs = 0;
+        g_counting = true;
+        for (int i = 0; i < 8; ++i) {
+          s = p.act(ov, Goal::task(i % 3), static_cast<uint64_t>(i), &r);
+          if (!s.ok()) break;
+        }
+        // Errors must not allocate either.
+        const Status bad = p.act(ov, Goal::task(7), 1, &r);
+        p.reset();
+        g_counting = false;
+        ASSERT_TRUE(s.ok()) << s.message;
+        EXPECT_EQ(bad.code, ErrorCode::kUnknownTask);
+        EXPECT_EQ(g_allocs.load(), 0) << models::to_string(a) << "/" << models::to_string(rt);
+      }
+}
+
+}  // namespace
+}  // namespace smodp::runtime
