@@ -4,10 +4,18 @@ namespace smodp::cli {
 
 // Declared here, defined in cmd_<name>.cc.
 int run_init(int argc, char** argv);
+int run_convert(int argc, char** argv);
+int run_inspect(int argc, char** argv);
+int run_verify(int argc, char** argv);
 
 const Command* commands(int* count) {
   static const Command kCommands[] = {
       {"init", "write a randomly initialised checkpoint of a config", run_init},
+      {"convert", "convert a checkpoint into a .smodp model file (int8, plan, checksums)",
+       run_convert},
+      {"inspect", "describe a .smodp model file (sizes, plan, tasks, skills, provenance)",
+       run_inspect},
+      {"verify", "check a .smodp model file completely; exit 0 only if valid", run_verify},
   };
   *count = static_cast<int>(sizeof(kCommands) / sizeof(kCommands[0]));
   return kCommands;

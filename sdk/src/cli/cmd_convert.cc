@@ -1,0 +1,87 @@
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+
+#include "smodp/converter/convert.h"
+#include "smodp/models/checkpoint.h"
+#include "smodp/models/config_json.h"
+#include "smodp/models/safetensors.h"
+#include "smodp/models/tensors.h"
+#include "smodp/runtime/model.h"
+
+namespace smodp::cli {
+
+int run_convert(int argc, char** argv) {
+  CLI::App app{
+      "Convert a checkpoint (safetensors) into a .smodp model file: int8 weights, "
+      "64-byte aligned tensors, the runtime's memory plan, task and skill tables, "
+      "checksums and provenance. The result is verified by loading it.",
+      "smodp convert"};
+  std::string input, config, out, quantize = "experts", tasks_path, skills_path, created;
+  app.add_option("checkpoint", input, "input checkpoint (.safetensors)")->required();
+  app.add_option("--config,-c", config,
+                 "config name or JSON; must match the config stored in the checkpoint");
+  app.add_option("-o,--out", out, "output model file (.smodp)")->required();
+  app.add_option("--quantize,-q", quantize, "int8 weights: experts (default), all linear, none")
+      ->check(CLI::IsMember({"none", "experts", "all"}))
+      ->capture_default_str();
+  app.add_option("--tasks", tasks_path,
+                 "JSON list of {name, instruction, embedding?}: the model's task table");
+  app.add_option("--skills", skills_path,
+                 "JSON list of labels or {label, embedding?}: the skill read-out table");
+  app.add_option("--created-utc", created,
+                 "provenance timestamp to record instead of now (reproducible files)");
+  CLI11_PARSE(app, argc, argv);
+  try {
+    const auto t0 = std::chrono::steady_clock::now();
+    converter::ConvertOptions opts;
+    converter::parse_quantize(quantize, &opts.quantize);
+    opts.created_utc = created;
+    opts.progress = stdout;
+    const auto slash = input.find_last_of('/');
+    opts.source_name = slash == std::string::npos ? input : input.substr(slash + 1);
+    models::Checkpoint ck;
+    {
+      // One read serves both the hash and the parse; the raw bytes are dropped before
+      // packing so a large model needs its floats and its output in memory, not three copies.
+      auto bytes = models::read_file(input);
+      opts.source_sha256 = converter::sha256_hex(bytes.data(), bytes.size());
+      const auto f = models::SafeTensorsFile::parse(std::move(bytes), input);
+      models::ModelConfig given;
+      if (!config.empty()) given = models::load_config(config);
+      ck = models::checkpoint_from_safetensors(f, input, config.empty() ? nullptr : &given);
+    }
+    if (!tasks_path.empty())
+      opts.tasks = converter::load_tasks_file(tasks_path, ck.config.text_dim);
+    if (!skills_path.empty())
+      opts.skills = converter::load_skills_file(skills_path, ck.config.text_dim);
+    std::printf("convert: %s, config %s, %lld parameters, quantize %s\n", input.c_str(),
+                ck.config.name, static_cast<long long>(models::parameter_count(ck.config)),
+                quantize.c_str());
+    std::fflush(stdout);
+    const auto res = converter::convert(ck, opts);
+    models::write_file_atomic(out, res.data(), res.size());
+    const auto& s = res.summary;
+    uint64_t arena = 0;
+    runtime::peek_arena_bytes(res.data(), res.size(), &arena);
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf(
+        "convert: wrote %s: %zu bytes (weights %.1f MiB as f32 -> %.1f MiB, %.1f%%), "
+        "arena %llu bytes, file CRC-32C 0x%08x, %.1f s\n",
+        out.c_str(), res.size(), s.f32_bytes / 1048576.0, s.file_weight_bytes / 1048576.0,
+        100.0 * s.file_weight_bytes / (s.f32_bytes ? s.f32_bytes : 1),
+        static_cast<unsigned long long>(arena), res.file_crc, secs);
+    std::printf(
+        "quantization: %d int8 tensors, max abs error %.4g, relative L2 error max %.4g mean "
+        "%.4g; %zu tasks, %zu skills; verified by loading\n",
+        s.tensors_quantized, s.max_abs_error, s.max_rel_l2_error, s.mean_rel_l2_error,
+        opts.tasks.size(), opts.skills.size());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "smodp convert: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace smodp::cli

@@ -1,0 +1,212 @@
+// The loader accepts exactly the valid files and rejects every damaged one with an error code
+// and a message, never a crash (this suite also runs under AddressSanitizer).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#include "smodp/fb/smodp_model_generated.h"
+#include "smodp/models/tensors.h"
+#include "smodp/runtime/model.h"
+#include "test_model.h"
+
+namespace smodp {
+namespace {
+
+using runtime::ErrorCode;
+using runtime::LoadOptions;
+using runtime::ModelView;
+using runtime::Status;
+using testing::build_test_model;
+using testing::refresh_checksums;
+using testing::tiny_config;
+
+Status load(const std::vector<uint8_t>& f, ModelView* v = nullptr, bool verify = true) {
+  ModelView local;
+  LoadOptions o;
+  o.verify_checksums = verify;
+  return runtime::load_model(f.data(), f.size(), v ? v : &local, o);
+}
+
+bool contains(const char* hay, const char* needle) {
+  return std::strstr(hay, needle) != nullptr;
+}
+
+// The file offset of the first data byte of tensor `name`.
+size_t data_offset(const std::vector<uint8_t>& f, const char* name) {
+  const fb::Model* m = fb::GetModel(f.data());
+  for (const fb::Tensor* t : *m->tensors())
+    if (t->name()->str() == name) return static_cast<size_t>(t->data()->data() - f.data());
+  ADD_FAILURE() << "no tensor " << name;
+  return 0;
+}
+
+TEST(Loader, LoadsAValidFileAndExposesEveryTensorInListOrder) {
+  const auto cfg = tiny_config();
+  const auto file = build_test_model(cfg);
+  ModelView v;
+  const Status s = load(file, &v);
+  ASSERT_TRUE(s.ok()) << s.message;
+  EXPECT_TRUE(v.checksums_verified());
+  EXPECT_STREQ(v.config().name, "tiny");
+  EXPECT_EQ(v.file_bytes(), file.size());
+  const auto specs = models::tensor_list(cfg);
+  ASSERT_EQ(v.tensor_count(), static_cast<int>(specs.size()));
+  for (int i = 0; i < v.tensor_count(); ++i) {
+    const auto t = v.tensor(i);
+    EXPECT_STREQ(t.name, specs[i].name);
+    EXPECT_EQ(t.rank, specs[i].rank);
+    EXPECT_EQ((t.data - file.data()) % 64, 0) << t.name;
+    EXPECT_EQ(v.find_tensor(t.name), i);
+    if (specs[i].is_expert() && specs[i].is_linear()) {
+      EXPECT_EQ(t.type, runtime::TensorType::kI8) << t.name;
+      EXPECT_EQ(t.row_stride % 64, 0u);
+      EXPECT_GE(t.row_stride, specs[i].shape[1]);
+      ASSERT_NE(t.scales, nullptr);
+    } else {
+      EXPECT_EQ(t.type, runtime::TensorType::kF32) << t.name;
+      EXPECT_EQ(t.data_bytes, static_cast<size_t>(4 * specs[i].numel()));
+    }
+  }
+  EXPECT_EQ(v.find_tensor("no.such.tensor"), -1);
+  EXPECT_STREQ(v.tensor(-1).name, "");
+  EXPECT_STREQ(v.tensor(v.tensor_count()).name, "");
+  runtime::MemoryPlan plan;
+  ASSERT_TRUE(runtime::plan_memory(cfg, &plan).ok());
+  EXPECT_EQ(v.arena_bytes(), plan.arena_bytes);
+  EXPECT_EQ(v.plan().count, plan.count);
+  ASSERT_EQ(v.task_count(), 2);
+  EXPECT_EQ(v.find_task("task1"), 1);
+  EXPECT_EQ(v.find_task("instruction number 0"), 0);
+  EXPECT_EQ(v.find_task("unknown"), -1);
+  ASSERT_EQ(v.skill_count(), 2);
+  EXPECT_STREQ(v.skill(1).label, "skill 1");
+  EXPECT_FLOAT_EQ(v.skill(1).embedding[1], 1.0f);
+}
+
+TEST(Loader, PeekArenaBytesReadsThePlanWithoutLoading) {
+  const auto cfg = tiny_config();
+  const auto file = build_test_model(cfg);
+  runtime::MemoryPlan plan;
+  ASSERT_TRUE(runtime::plan_memory(cfg, &plan).ok());
+  uint64_t arena = 0;
+  ASSERT_TRUE(runtime::peek_arena_bytes(file.data(), file.size(), &arena).ok());
+  EXPECT_EQ(arena, plan.arena_bytes);
+  // The plan sits near the start of the file: a prefix is enough to size the arena.
+  EXPECT_TRUE(runtime::peek_arena_bytes(file.data(), 4096, &arena).ok());
+  EXPECT_EQ(arena, plan.arena_bytes);
+  EXPECT_FALSE(runtime::peek_arena_bytes(file.data(), 7, &arena).ok());
+  EXPECT_EQ(runtime::peek_arena_bytes(nullptr, 10, &arena).code, ErrorCode::kInvalidArgument);
+}
+
+TEST(Loader, OtherConfigsAndDtypeMixesLoad) {
+  auto cfg = tiny_config();
+  testing::TestModelOptions o;
+  o.int8_all_linear = true;
+  o.tasks = 0;
+  o.skills = 0;
+  EXPECT_TRUE(load(build_test_model(cfg, o)).ok());
+  o.int8_all_linear = false;
+  o.int8_experts = false;
+  EXPECT_TRUE(load(build_test_model(cfg, o)).ok());
+  cfg.routing = models::RoutingMode::kDense;
+  ModelView v;
+  const Status s = load(build_test_model(cfg), &v);
+  ASSERT_TRUE(s.ok()) << s.message;
+  EXPECT_GE(v.find_tensor("layers.0.ffn.fc1.weight"), 0);
+  EXPECT_EQ(v.find_tensor("layers.0.experts.0.fc1.weight"), -1);
+}
+
+TEST(Loader, RejectsNullUnalignedAndTinyInputs) {
+  const auto file = build_test_model(tiny_config());
+  ModelView v;
+  EXPECT_EQ(runtime::load_model(nullptr, 100, &v).code, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(runtime::load_model(file.data(), file.size(), nullptr).code,
+            ErrorCode::kInvalidArgument);
+  std::vector<uint8_t> shifted(file.size() + 8);
+  std::memcpy(shifted.data() + 1, file.data(), file.size());
+  EXPECT_EQ(runtime::load_model(shifted.data() + 1, file.size(), &v).code,
+            ErrorCode::kInvalidArgument);
+  const uint64_t zero = 0;
+  EXPECT_EQ(runtime::load_model(&zero, 0, &v).code, ErrorCode::kCorruptModel);
+}
+
+TEST(Loader, RejectsAWrongIdentifier) {
+  auto file = build_test_model(tiny_config());
+  std::memcpy(file.data() + 4, "XXXX", 4);
+  const Status s = load(file);
+  EXPECT_EQ(s.code, ErrorCode::kCorruptModel);
+  EXPECT_TRUE(contains(s.message, "identifier 'XXXX'")) << s.message;
+}
+
+TEST(Loader, RejectsAnotherFormatVersion) {
+  testing::TestModelOptions o;
+  o.format_version = 2;
+  const Status s = load(build_test_model(tiny_config(), o));
+  EXPECT_EQ(s.code, ErrorCode::kUnsupportedModel);
+  EXPECT_TRUE(contains(s.message, "format version 2")) << s.message;
+}
+
+TEST(Loader, RejectsAPlanThatDiffersFromTheRuntimes) {
+  testing::TestModelOptions o;
+  o.plan_arena_delta = 64;
+  const Status s = load(build_test_model(tiny_config(), o));
+  EXPECT_EQ(s.code, ErrorCode::kUnsupportedModel);
+  EXPECT_TRUE(contains(s.message, "re-convert")) << s.message;
+  EXPECT_TRUE(contains(s.message, "arena_bytes")) << s.message;
+}
+
+TEST(Loader, NamesTheTensorWhoseDataFailsItsChecksum) {
+  auto file = build_test_model(tiny_config());
+  file[data_offset(file, "layers.1.experts.2.fc2.weight") + 5] ^= 0x10;
+  Status s = load(file);
+  EXPECT_EQ(s.code, ErrorCode::kChecksumMismatch);
+  EXPECT_TRUE(contains(s.message, "layers.1.experts.2.fc2.weight")) << s.message;
+  // Without checksums the (still in range) damage goes unnoticed: checksums are the net.
+  EXPECT_TRUE(load(file, nullptr, false).ok());
+}
+
+TEST(Loader, ValueChecksCatchWhatChecksumsCannot) {
+  testing::TestModelOptions o;
+  o.int8_all_linear = true;
+  const auto good = build_test_model(tiny_config(), o);
+  ASSERT_TRUE(load(good).ok());
+  // A file whose checksums were computed over bad values must still be rejected.
+  auto expect_corrupt = [](std::vector<uint8_t> f, const char* a, const char* b) {
+    refresh_checksums(f);
+    const Status s = load(f);
+    EXPECT_EQ(s.code, ErrorCode::kCorruptModel) << s.message;
+    EXPECT_TRUE(contains(s.message, a) && contains(s.message, b)) << s.message;
+  };
+  {
+    auto f = good;
+    f[data_offset(f, "layers.0.experts.1.fc1.weight") + 3] = 0x80;
+    expect_corrupt(f, "layers.0.experts.1.fc1.weight", "-128");
+  }
+  {
+    auto f = good;  // ctx.proprio is [64, 9]: bytes 9..63 of each row are padding
+    f[data_offset(f, "ctx.proprio.weight") + 64 + 20] = 1;
+    expect_corrupt(f, "ctx.proprio.weight", "padding");
+  }
+  {
+    auto f = good;
+    const float nan = std::nanf("");
+    std::memcpy(f.data() + data_offset(f, "ctx.pos") + 8, &nan, 4);
+    expect_corrupt(f, "ctx.pos", "not finite");
+  }
+  {
+    auto f = good;
+    const fb::Model* m = fb::GetModel(f.data());
+    for (const fb::Tensor* u : *m->tensors()) {
+      if (u->name()->str() != "head.out.weight") continue;
+      const size_t at = reinterpret_cast<const uint8_t*>(u->scales()->data()) - f.data();
+      const float zero = 0.0f;
+      std::memcpy(f.data() + at + 4, &zero, 4);
+    }
+    expect_corrupt(f, "head.out.weight", "scale of row 1");
+  }
+}
+
+}  // namespace
+}  // namespace smodp
