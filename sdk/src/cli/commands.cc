@@ -4,18 +4,29 @@ namespace smodp::cli {
 
 // Declared here, defined in cmd_<name>.cc.
 int run_init(int argc, char** argv);
+int run_act(int argc, char** argv);
+int run_bench(int argc, char** argv);
+int run_train(int argc, char** argv);
 int run_convert(int argc, char** argv);
 int run_inspect(int argc, char** argv);
 int run_verify(int argc, char** argv);
+int run_annotate(int argc, char** argv);
+int run_sim(int argc, char** argv);
 
 const Command* commands(int* count) {
   static const Command kCommands[] = {
       {"init", "write a randomly initialised checkpoint of a config", run_init},
+      {"act", "sample one action chunk from a model file, printed as JSON", run_act},
+      {"bench", "per-chunk latency of a model file against the machine's floor", run_bench},
+      {"train", "train a policy from HDF5 demonstrations and skill annotations", run_train},
       {"convert", "convert a checkpoint into a .smodp model file (int8, plan, checksums)",
        run_convert},
       {"inspect", "describe a .smodp model file (sizes, plan, tasks, skills, provenance)",
        run_inspect},
       {"verify", "check a .smodp model file completely; exit 0 only if valid", run_verify},
+      {"annotate", "segment demonstrations into skills with a vision-language model",
+       run_annotate},
+      {"sim", "the simulated robot: collect demonstrations, list tasks", run_sim},
   };
   *count = static_cast<int>(sizeof(kCommands) / sizeof(kCommands[0]));
   return kCommands;

@@ -1,0 +1,96 @@
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <cstring>
+
+#if SMODP_HAVE_SIM
+#include "smodp/sim/collect.h"
+#include "smodp/sim/tasks.h"
+#endif
+
+namespace smodp::cli {
+
+#if SMODP_HAVE_SIM
+namespace {
+
+int run_collect(CLI::App& app, int argc, char** argv) {
+  sim::CollectOptions o;
+  app.add_option("--suite", o.suite, "multi, long or ood")->capture_default_str();
+  app.add_option("--demos", o.demos_per_task, "demonstrations per task")->capture_default_str();
+  app.add_option("--image-size", o.image_size, "camera resolution in pixels (64 or 128)")
+      ->capture_default_str();
+  app.add_option("--out", o.out_dir, "output directory")->required();
+  app.add_option("--workers", o.workers, "worker processes (0: one per core)")
+      ->capture_default_str();
+  app.add_option("--seed", o.seed, "seed of the expert's motion noise")->capture_default_str();
+  app.add_option("--expert-noise", o.expert_noise, "std of the expert's motion noise")
+      ->capture_default_str();
+  app.add_option("--tasks", o.tasks, "task indices to collect (default: all)");
+  app.add_option("--corrupt-labels", o.corrupt_labels,
+                 "share of skill segments given another label (label-noise study)")
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--shift-boundaries", o.shift_boundaries,
+                 "share of skill boundaries shifted by up to +-10 steps")
+      ->check(CLI::Range(0.0, 1.0));
+  bool quiet = false;
+  app.add_flag("--quiet", quiet, "no progress bar");
+  CLI11_PARSE(app, argc, argv);
+  o.progress = !quiet;
+  const auto r = sim::collect(o);
+  std::printf(
+      "collected %d demos (%lld steps) of suite %s in %.1f s into %s (%d expert episodes "
+      "replaced)\n",
+      r.demos, static_cast<long long>(r.steps), o.suite.c_str(), r.seconds, o.out_dir.c_str(),
+      r.expert_failures);
+  return 0;
+}
+
+int run_tasks(CLI::App& app, int argc, char** argv) {
+  std::string suite = "multi";
+  app.add_option("--suite", suite, "multi, long or ood")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  const auto s = sim::make_suite(suite);
+  for (size_t i = 0; i < s.tasks.size(); ++i) {
+    std::printf("%2zu  %s\n", i, s.tasks[i].instruction.c_str());
+    for (const auto& l : s.tasks[i].skill_labels()) std::printf("      - %s\n", l.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+#endif
+
+int run_sim(int argc, char** argv) {
+#if SMODP_HAVE_SIM
+  const char* usage =
+      "usage: smodp sim <collect|tasks> [options]\n"
+      "  collect  scripted demonstrations in LIBERO's HDF5 layout, annotations, task list\n"
+      "  tasks    list a suite's tasks and their skills\n";
+  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) {
+    std::printf("%s", usage);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string sub = argv[1];
+  try {
+    if (sub == "collect") {
+      CLI::App app{"Collect scripted demonstrations of a suite (parallel over cores).",
+                   "smodp sim collect"};
+      return run_collect(app, argc - 1, argv + 1);
+    }
+    if (sub == "tasks") {
+      CLI::App app{"List the tasks of a suite.", "smodp sim tasks"};
+      return run_tasks(app, argc - 1, argv + 1);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "smodp sim %s: error: %s\n", sub.c_str(), e.what());
+    return 1;
+  }
+  std::fprintf(stderr, "smodp sim: unknown subcommand '%s'\n%s", sub.c_str(), usage);
+  return 2;
+#else
+  std::fprintf(stderr,
+               "smodp sim: this build has no simulator (configure with -DSMODP_BUILD_SIM=ON)\n");
+  return 2;
+#endif
+}
+
+}  // namespace smodp::cli
