@@ -27,6 +27,8 @@ target_include_directories(smodp_trainer SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS}
                                                         ${SMODP_OPENCV_INCLUDE})
 target_link_libraries(smodp_trainer PUBLIC smodp_trainer_core PRIVATE ${HDF5_C_LIBRARIES}
                                                                       ${SMODP_OPENCV_LIBS})
+# loss_curve.png is drawn with OpenCV.
+target_compile_definitions(smodp_trainer PRIVATE SMODP_TRAINER_OPENCV=1)
 
 # The parity hook for the PyTorch reference: loss terms and gradients of one batch.
 find_package(CLI11 REQUIRED)

@@ -24,8 +24,7 @@ Mat<T> contrastive_weights(const Mat<T>& u, double keep_ratio) {
   for (int i = 0; i < B; ++i) {
     std::iota(order.begin(), order.end(), 0);
     // Stable: equal weights keep the lower j first. The diagonal (0) competes like any zero.
-    std::stable_sort(order.begin(), order.end(),
-                     [&](int x, int y) { return d(i, x) > d(i, y); });
+    std::stable_sort(order.begin(), order.end(), [&](int x, int y) { return d(i, x) > d(i, y); });
     for (int r = 0; r < m; ++r) w(i, order[r]) = d(i, order[r]);
   }
   return w;
@@ -68,8 +67,8 @@ T mse(const Mat<T>& pred, const Mat<T>& target, Mat<T>* dpred) {
 
 template Mat<float> contrastive_weights<float>(const Mat<float>&, double);
 template Mat<double> contrastive_weights<double>(const Mat<double>&, double);
-template float weighted_contrastive<float>(const Mat<float>&, const Mat<float>&,
-                                           const Mat<float>&, float, Mat<float>*, Mat<float>*);
+template float weighted_contrastive<float>(const Mat<float>&, const Mat<float>&, const Mat<float>&,
+                                           float, Mat<float>*, Mat<float>*);
 template double weighted_contrastive<double>(const Mat<double>&, const Mat<double>&,
                                              const Mat<double>&, double, Mat<double>*,
                                              Mat<double>*);

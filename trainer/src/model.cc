@@ -15,7 +15,9 @@ TrainModel::~TrainModel() = default;
 TrainModel::TrainModel(TrainModel&&) noexcept = default;
 TrainModel& TrainModel::operator=(TrainModel&&) noexcept = default;
 
-const models::ModelConfig& TrainModel::config() const { return impl_->core.config(); }
+const models::ModelConfig& TrainModel::config() const {
+  return impl_->core.config();
+}
 
 LossTerms TrainModel::forward_backward(const TensorMap& params, const Batch& batch,
                                        TensorMap* grads, int threads) {

@@ -37,22 +37,22 @@ void vision_backward(const models::ModelConfig& cfg, const Net<T>& net, const Ne
     const Mat<T>& y_in = i == 0 ? im.y0 : im.stages[i - 1].y_out;
     if (i + 1 < cfg.cnn_stages) {
       // dmid currently holds the gradient on y_out; take it through the down block.
-      conv_gn_relu_backward(ps.down, ps.down_norm, gs.down, gs.down_norm, G, 2, sides[i],
-                            st.y_mid, st.nd, st.y_out, dmid, &s.g, false, s);
+      conv_gn_relu_backward(ps.down, ps.down_norm, gs.down, gs.down_norm, G, 2, sides[i], st.y_mid,
+                            st.nd, st.y_out, dmid, &s.g, false, s);
       dmid.swap(s.g);
     }
     // y_mid = ReLU(y_in + GN2(Conv2(r))), r = ReLU(GN1(Conv1(y_in))).
     Relu<T>::backward(st.y_mid, dmid, s.e);  // gradient on the sum
-    din = s.e;                              // residual path
+    din = s.e;                               // residual path
     GroupNorm<T>::backward(ps.norm2, G, st.n2, s.e, grad(gs.norm2), s.f);
     Conv3x3<T>::backward(ps.conv2, 1, sides[i], st.r, s.f, grad(gs.conv2), &s.g, false, s.col,
                          s.dcol);
-    conv_gn_relu_backward(ps.conv1, ps.norm1, gs.conv1, gs.norm1, G, 1, sides[i], y_in, st.n1,
-                          st.r, s.g, &din, true, s);
+    conv_gn_relu_backward(ps.conv1, ps.norm1, gs.conv1, gs.norm1, G, 1, sides[i], y_in, st.n1, st.r,
+                          s.g, &din, true, s);
     dmid.swap(din);
   }
-  conv_gn_relu_backward<T>(net.stem, net.stem_norm, g.stem, g.stem_norm, G, 2, cfg.image_size,
-                           im.x, im.stem_norm, im.y0, dmid, nullptr, false, s);
+  conv_gn_relu_backward<T>(net.stem, net.stem_norm, g.stem, g.stem_norm, G, 2, cfg.image_size, im.x,
+                           im.stem_norm, im.y0, dmid, nullptr, false, s);
 }
 
 template <class T>
@@ -91,8 +91,8 @@ void backward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Ne
       MoeDispatch<T>::backward(L.experts, lt.gate, lt.moe, dh, eg, dxn, dgate, s.a);
       dp.resize(T_all, E);
       dp.rowwise() = up.dp_lb[l];
-      TopKGate<T>::backward(lt.gate, T(cfg.router_temperature), cfg.renormalize_gates, dgate,
-                            &dp, dpsi_full, s.b);
+      TopKGate<T>::backward(lt.gate, T(cfg.router_temperature), cfg.renormalize_gates, dgate, &dp,
+                            dpsi_full, s.b);
       if (up.dpsi[l].size() > 0) dpsi_full += up.dpsi[l];
       // Fold the broadcast: the chunk row's logits feed every action token.
       dpsi.resize(Tc + 1, E);
@@ -103,8 +103,8 @@ void backward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Ne
       dx.topRows(Tc) += tmp.topRows(Tc);
       dchunk += tmp.row(Tc);
     } else {
-      Mlp<T>::backward(L.ffn_fc1, L.ffn_fc2, lt.xn, lt.ffn, dh, grad(Lg.ffn_fc1),
-                       grad(Lg.ffn_fc2), &dxn, false, s.a);
+      Mlp<T>::backward(L.ffn_fc1, L.ffn_fc2, lt.xn, lt.ffn, dh, grad(Lg.ffn_fc1), grad(Lg.ffn_fc2),
+                       &dxn, false, s.a);
     }
     LayerNorm<T>::backward(L.norm2, lt.ln2, dxn, grad(Lg.norm2), dx, true);
     // X = H + o(att): dx reaches H directly and through attention.

@@ -192,8 +192,8 @@ LossTerms ModelCore<T>::State::losses(const Batch& batch, bool want_grads) {
       }
       std::vector<T> norms;
       RowNormalize<T>::forward(r, rn, norms);
-      out.intra += static_cast<double>(weighted_contrastive<T>(rn, rn, w, tau, &drn, &drn)) /
-                   chosen;
+      out.intra +=
+          static_cast<double>(weighted_contrastive<T>(rn, rn, w, tau, &drn, &drn)) / chosen;
       if (want_grads) {
         RowNormalize<T>::backward(rn, norms, drn * T(cfg.lambda_intra / chosen), dr);
         for (int i = 0; i < B; ++i) {

@@ -165,8 +165,8 @@ void vision_forward(const models::ModelConfig& cfg, const Net<T>& net, ImageTape
 }  // namespace
 
 template <class T>
-void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch,
-                    int i, const double* alphas_cumprod, SampleTape<T>& tp, Scratch<T>& s) {
+void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
+                    const double* alphas_cumprod, SampleTape<T>& tp, Scratch<T>& s) {
   const int D = cfg.d_model, S = cfg.image_size, M = cfg.n_views * cfg.n_frames;
   const int g = cfg.pool_grid(), g2 = g * g, Tc = cfg.context_tokens(), H = cfg.horizon;
   const int A = cfg.action_dim, P = cfg.proprio_dim, U = cfg.text_dim, E = cfg.n_experts;
@@ -195,8 +195,8 @@ void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Bat
   Linear<T>::forward(net.vision_proj, tp.pooled, s.a);
   for (int m = 0; m < M; ++m) {
     const int v = m / cfg.n_frames;
-    tp.ctx.middleRows(m * g2, g2) =
-        s.a.middleRows(m * g2, g2).rowwise() + Eigen::Map<const RowVec<T>>(net.view_embed + v * D, D);
+    tp.ctx.middleRows(m * g2, g2) = s.a.middleRows(m * g2, g2).rowwise() +
+                                    Eigen::Map<const RowVec<T>>(net.view_embed + v * D, D);
   }
   tp.pn.resize(1, P);
   for (int j = 0; j < P; ++j) {
@@ -278,8 +278,8 @@ void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Bat
       lt.psi_full.resize(T_all, E);
       lt.psi_full.topRows(Tc) = lt.psi.topRows(Tc);
       lt.psi_full.bottomRows(H).rowwise() = lt.psi.row(Tc);
-      TopKGate<T>::forward(lt.psi_full, T(cfg.router_temperature), cfg.top_k,
-                           cfg.renormalize_gates, lt.gate);
+      TopKGate<T>::forward(lt.psi_full, T(cfg.router_temperature), cfg.top_k, cfg.renormalize_gates,
+                           lt.gate);
       MoeDispatch<T>::forward(L.experts, lt.xn, lt.gate, h, lt.moe);
     } else {
       Mlp<T>::forward(L.ffn_fc1, L.ffn_fc2, lt.xn, s.a, lt.ffn);
@@ -293,9 +293,9 @@ void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Bat
   Linear<T>::forward(net.head_out, tp.hn, tp.eps_hat);
 }
 
-#define SMODP_INSTANTIATE(T)                                                                   \
-  template Net<T> build_net<T>(const models::ModelConfig&,                                    \
-                               const std::function<const T*(const char*)>&);                   \
+#define SMODP_INSTANTIATE(T)                                                                    \
+  template Net<T> build_net<T>(const models::ModelConfig&,                                      \
+                               const std::function<const T*(const char*)>&);                    \
   template void forward_sample<T>(const models::ModelConfig&, const Net<T>&, const Batch&, int, \
                                   const double*, SampleTape<T>&, Scratch<T>&);
 SMODP_INSTANTIATE(float)

@@ -51,7 +51,8 @@ struct Net {
 
 // `lookup(name)` returns the tensor's storage (null allowed for statistics).
 template <class T>
-Net<T> build_net(const models::ModelConfig& cfg, const std::function<const T*(const char*)>& lookup);
+Net<T> build_net(const models::ModelConfig& cfg,
+                 const std::function<const T*(const char*)>& lookup);
 
 template <class T>
 inline ParamGrads<T> grad(const LinearParams<T>& p) {
@@ -127,8 +128,8 @@ struct SampleUpstream {
 };
 
 template <class T>
-void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch,
-                    int i, const double* alphas_cumprod, SampleTape<T>& tape, Scratch<T>& s);
+void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
+                    const double* alphas_cumprod, SampleTape<T>& tape, Scratch<T>& s);
 
 template <class T>
 void backward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Net<T>& g,

@@ -54,8 +54,8 @@ int run(const smodp::models::Checkpoint& ck, const smodp::trainer::Batch& batch,
   }
   w.write(out);
 
-  nlohmann::json j = {{"total", l.total}, {"diff", l.diff}, {"lb", l.lb}, {"inter", l.inter},
-                      {"intra", l.intra}};
+  nlohmann::json j = {
+      {"total", l.total}, {"diff", l.diff}, {"lb", l.lb}, {"inter", l.inter}, {"intra", l.intra}};
   std::ofstream(losses_path) << j.dump(2) << "\n";
 
   if (!pred_path.empty()) {

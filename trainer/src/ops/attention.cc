@@ -37,8 +37,8 @@ void Attention<T>::forward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, in
 
 template <class T>
 void Attention<T>::backward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, int heads,
-                            const Cache& c, const Mat<T>& dout, Mat<T>& dq, Mat<T>& dk,
-                            Mat<T>& dv, Mat<T>& scratch) {
+                            const Cache& c, const Mat<T>& dout, Mat<T>& dq, Mat<T>& dk, Mat<T>& dv,
+                            Mat<T>& scratch) {
   const int D = static_cast<int>(q.cols()), dh = D / heads;
   const T scale = T(1) / std::sqrt(T(dh));
   dq.resize(q.rows(), D);
@@ -60,8 +60,7 @@ void Attention<T>::backward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, i
 }
 
 template <class T>
-void TopKGate<T>::forward(const Mat<T>& logits, T temperature, int k, bool renormalize,
-                          Cache& c) {
+void TopKGate<T>::forward(const Mat<T>& logits, T temperature, int k, bool renormalize, Cache& c) {
   const int n = static_cast<int>(logits.rows()), E = static_cast<int>(logits.cols());
   Softmax<T>::forward(logits, temperature, c.p);
   c.gate.setZero(n, E);
@@ -138,8 +137,8 @@ void MoeDispatch<T>::forward(const std::vector<ExpertParams<T>>& p, const Mat<T>
 template <class T>
 void MoeDispatch<T>::backward(const std::vector<ExpertParams<T>>& p,
                               const typename TopKGate<T>::Cache& gate, const Cache& c,
-                              const Mat<T>& dout, const std::vector<ExpertGrads<T>>& g,
-                              Mat<T>& dx, Mat<T>& dgate, Mat<T>& scratch) {
+                              const Mat<T>& dout, const std::vector<ExpertGrads<T>>& g, Mat<T>& dx,
+                              Mat<T>& dgate, Mat<T>& scratch) {
   const int E = static_cast<int>(p.size());
   dgate.setZero(dout.rows(), E);
   Mat<T> dy, dxe;
@@ -159,7 +158,7 @@ void MoeDispatch<T>::backward(const std::vector<ExpertParams<T>>& p,
   }
 }
 
-#define SMODP_INSTANTIATE(T)   \
+#define SMODP_INSTANTIATE(T)    \
   template struct Attention<T>; \
   template struct TopKGate<T>;  \
   template struct MoeDispatch<T>;

@@ -60,8 +60,8 @@ void col2im_add(const Mat<T>& col, int cin, int side, int stride, Mat<T>& dx) {
 }  // namespace
 
 template <class T>
-void Conv3x3<T>::forward(const ConvParams<T>& p, int stride, int side, const Mat<T>& x,
-                         Mat<T>& y, Mat<T>& col) {
+void Conv3x3<T>::forward(const ConvParams<T>& p, int stride, int side, const Mat<T>& x, Mat<T>& y,
+                         Mat<T>& col) {
   im2col(x, p.cin, side, stride, col);
   CMatMap<T> w(p.w, p.cout, p.cin * 9);
   y.resize(p.cout, col.cols());
@@ -109,8 +109,8 @@ void GroupNorm<T>::forward(const AffineParams<T>& p, int groups, const Mat<T>& x
 }
 
 template <class T>
-void GroupNorm<T>::backward(const AffineParams<T>& p, int groups, const Cache& c,
-                            const Mat<T>& dy, const ParamGrads<T>& g, Mat<T>& dx) {
+void GroupNorm<T>::backward(const AffineParams<T>& p, int groups, const Cache& c, const Mat<T>& dy,
+                            const ParamGrads<T>& g, Mat<T>& dx) {
   const int C = static_cast<int>(dy.rows()), n = static_cast<int>(dy.cols());
   const int cpg = C / groups;
   dx.resize(C, n);
@@ -129,8 +129,8 @@ void GroupNorm<T>::backward(const AffineParams<T>& p, int groups, const Cache& c
     m1 /= count;
     m2 /= count;
     auto blk = dx.middleRows(gi * cpg, cpg);
-    blk = (c.rstd[gi] * (blk.array() - m1 - c.xhat.middleRows(gi * cpg, cpg).array() * m2))
-              .matrix();
+    blk =
+        (c.rstd[gi] * (blk.array() - m1 - c.xhat.middleRows(gi * cpg, cpg).array() * m2)).matrix();
   }
 }
 

@@ -153,13 +153,13 @@ void RowNormalize<T>::backward(const Mat<T>& y, const std::vector<T>& norms, con
   }
 }
 
-#define SMODP_INSTANTIATE(T)      \
-  template struct Linear<T>;      \
-  template struct LayerNorm<T>;   \
-  template struct Gelu<T>;        \
-  template struct Relu<T>;        \
-  template struct Softmax<T>;     \
-  template struct Mlp<T>;         \
+#define SMODP_INSTANTIATE(T)    \
+  template struct Linear<T>;    \
+  template struct LayerNorm<T>; \
+  template struct Gelu<T>;      \
+  template struct Relu<T>;      \
+  template struct Softmax<T>;   \
+  template struct Mlp<T>;       \
   template struct RowNormalize<T>;
 SMODP_INSTANTIATE(float)
 SMODP_INSTANTIATE(double)

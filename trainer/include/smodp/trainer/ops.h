@@ -105,8 +105,7 @@ template <class T>
 struct RowNormalize {
   // norms[i] = |x_i|_2 (before the clamp).
   static void forward(const Mat<T>& x, Mat<T>& y, std::vector<T>& norms);
-  static void backward(const Mat<T>& y, const std::vector<T>& norms, const Mat<T>& dy,
-                       Mat<T>& dx);
+  static void backward(const Mat<T>& y, const std::vector<T>& norms, const Mat<T>& dy, Mat<T>& dx);
 };
 
 }  // namespace smodp::trainer

@@ -18,9 +18,12 @@ struct AttnMask {
   bool allowed(int i, int j) const {
     if (none) return true;
     switch (mode) {
-      case models::AttentionMode::kBlock: return i >= n_ctx || j < n_ctx;
-      case models::AttentionMode::kCausal: return j <= i;
-      case models::AttentionMode::kFull: return true;
+      case models::AttentionMode::kBlock:
+        return i >= n_ctx || j < n_ctx;
+      case models::AttentionMode::kCausal:
+        return j <= i;
+      case models::AttentionMode::kFull:
+        return true;
     }
     return true;
   }
@@ -34,9 +37,8 @@ struct Attention {
   };
   static void forward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, int heads,
                       const AttnMask& mask, Mat<T>& o, Cache& c);
-  static void backward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, int heads,
-                       const Cache& c, const Mat<T>& dout, Mat<T>& dq, Mat<T>& dk, Mat<T>& dv,
-                       Mat<T>& scratch);
+  static void backward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, int heads, const Cache& c,
+                       const Mat<T>& dout, Mat<T>& dq, Mat<T>& dk, Mat<T>& dv, Mat<T>& scratch);
 };
 
 // G = top-k(softmax(logits / temperature)) per row; kept probabilities, others zero; ties go
@@ -81,9 +83,9 @@ struct MoeDispatch {
                       const typename TopKGate<T>::Cache& gate, Mat<T>& out, Cache& c);
   // dx += input gradient; dgate = gradient on G (set, zero where not kept).
   static void backward(const std::vector<ExpertParams<T>>& p,
-                       const typename TopKGate<T>::Cache& gate, const Cache& c,
-                       const Mat<T>& dout, const std::vector<ExpertGrads<T>>& g, Mat<T>& dx,
-                       Mat<T>& dgate, Mat<T>& scratch);
+                       const typename TopKGate<T>::Cache& gate, const Cache& c, const Mat<T>& dout,
+                       const std::vector<ExpertGrads<T>>& g, Mat<T>& dx, Mat<T>& dgate,
+                       Mat<T>& scratch);
 };
 
 }  // namespace smodp::trainer

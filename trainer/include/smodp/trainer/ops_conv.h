@@ -14,7 +14,9 @@ struct ConvParams {
   int cin = 0, cout = 0;
 };
 
-inline int conv_out_side(int side, int stride) { return (side - 1) / stride + 1; }
+inline int conv_out_side(int side, int stride) {
+  return (side - 1) / stride + 1;
+}
 
 template <class T>
 struct Conv3x3 {
@@ -34,8 +36,7 @@ struct GroupNorm {
     Mat<T> xhat;
     std::vector<T> rstd;  // per group
   };
-  static void forward(const AffineParams<T>& p, int groups, const Mat<T>& x, Mat<T>& y,
-                      Cache& c);
+  static void forward(const AffineParams<T>& p, int groups, const Mat<T>& x, Mat<T>& y, Cache& c);
   static void backward(const AffineParams<T>& p, int groups, const Cache& c, const Mat<T>& dy,
                        const ParamGrads<T>& g, Mat<T>& dx);
 };
