@@ -1,0 +1,9 @@
+# Google Benchmark programs (targets bench_*). Run them on a quiet machine; they are not tests.
+if(NOT SMODP_BUILD_BENCH)
+  return()
+endif()
+find_package(benchmark REQUIRED)
+
+add_executable(bench_kernels bench_kernels.cc)
+target_link_libraries(bench_kernels PRIVATE smodp_kernels benchmark::benchmark)
+target_include_directories(bench_kernels PRIVATE ${SMODP_SOURCE_DIR}/runtime/src)
