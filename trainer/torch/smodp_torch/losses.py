@@ -66,7 +66,7 @@ def load_balance(cfg, probs, kept):
 
 def total_loss(cfg, out, eps, skill):
     """Returns (total, terms dict of 0-dim tensors: diff, lb, inter, intra)."""
-    zero = out["eps_hat"].sum() * 0.0
+    zero = out["eps_hat"].new_zeros(())
     diff = ((out["eps_hat"] - eps) ** 2).mean()
     w = contrast_weights(skill, cfg.keep_ratio)
     inter = inter_cl(out["z_hat"], skill, w, cfg.contrastive_temperature)

@@ -1,0 +1,30 @@
+# The PyTorch reference's tests: Python scripts run with Debian's interpreter, registered
+# only where python3-torch imports.
+set(SMODP_TORCH_PYTHON /usr/bin/python3)
+execute_process(COMMAND ${SMODP_TORCH_PYTHON} -c "import torch, numpy"
+                RESULT_VARIABLE SMODP_TORCH_IMPORT OUTPUT_QUIET ERROR_QUIET)
+if(NOT SMODP_TORCH_IMPORT EQUAL 0)
+  message(STATUS "python3-torch not importable: PyTorch reference tests not registered")
+  return()
+endif()
+
+set(dir ${CMAKE_CURRENT_SOURCE_DIR})
+set(env "PYTHONDONTWRITEBYTECODE=1;OMP_NUM_THREADS=1")
+set(smodp_arg)
+if(TARGET smodp)
+  set(smodp_arg --smodp $<TARGET_FILE:smodp>)
+endif()
+set(cpp_arg)
+if(TARGET smodp_trainer_parity)
+  set(cpp_arg --cpp $<TARGET_FILE:smodp_trainer_parity>)
+endif()
+
+function(smodp_torch_test name script)
+  add_test(NAME ${name} COMMAND ${SMODP_TORCH_PYTHON} ${dir}/${script} ${ARGN})
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "${env}" WORKING_DIRECTORY ${dir}
+                                          SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS torch)
+endfunction()
+
+smodp_torch_test(torch_reference reference_test.py ${smodp_arg})
+smodp_torch_test(torch_gradcheck gradcheck_test.py)
+smodp_torch_test(torch_parity parity_test.py ${smodp_arg} ${cpp_arg})
