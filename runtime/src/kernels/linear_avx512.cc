@@ -10,8 +10,10 @@
 
 // GCC 12's AVX-512 lane-extract intrinsics pass an _mm256_undefined_si256() placeholder that
 // its own -Wuninitialized flags once inlined into a target-attribute function: a false alarm.
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 #define SMODP_VNNI __attribute__((target("avx2,avx512f,avx512bw,avx512vnni")))
 
