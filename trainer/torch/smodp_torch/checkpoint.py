@@ -9,7 +9,7 @@ import torch
 
 from . import config as config_mod
 from . import safetensors
-from .diffusion import GOLDEN
+from .diffusion import noise_words
 from .model import SMoDP
 from .tensors import (BIAS, CONV_WEIGHT, EMBEDDING, LINEAR_WEIGHT, NORM_BIAS, NORM_WEIGHT,
                       STATISTIC, tensor_list)
@@ -57,14 +57,8 @@ def init_tensors(cfg, seed):
     counter = [0]
 
     def uniform(n):
-        # noise_word vectorised: numpy's uint64 arithmetic wraps modulo 2^64 like C++.
-        c = np.arange(counter[0], counter[0] + n, dtype=np.uint64)
+        z = noise_words(seed, counter[0], n)
         counter[0] += n
-        with np.errstate(over="ignore"):
-            z = np.uint64(seed) + (c + np.uint64(1)) * np.uint64(GOLDEN)
-            z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-            z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-            z = z ^ (z >> np.uint64(31))
         return (z >> np.uint64(11)).astype(np.float64) * 2.0 ** -53
 
     out, fan_in = {}, 1

@@ -68,6 +68,16 @@ def noise_word(seed, n):
     return z ^ (z >> 31)
 
 
+def noise_words(seed, start, n):
+    """noise_word(seed, start + i) for i < n as a uint64 numpy array (wrapping arithmetic)."""
+    c = np.arange(start, start + n, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        z = np.uint64(seed & MASK64) + (c + np.uint64(1)) * np.uint64(GOLDEN)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return z ^ (z >> np.uint64(31))
+
+
 def initial_noise(seed, n):
     """models::initial_noise(seed, out, n) as float32 numpy [n]."""
     seed &= MASK64

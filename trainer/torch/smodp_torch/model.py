@@ -225,7 +225,14 @@ class SMoDP(nn.Module):
         self.layers = nn.ModuleList(Layer(cfg) for _ in range(cfg.n_layers))
         self.head = _Head(cfg)
         self.register_buffer("sinusoids", diffusion.sinusoid_table(cfg), persistent=False)
-        self.register_buffer("mask", attention_mask(cfg), persistent=False)
+        # Not a buffer: DDP broadcasts buffers and gloo has no bool type.
+        self._mask = attention_mask(cfg)
+
+    @property
+    def mask(self):
+        if self._mask.device != self.sinusoids.device:
+            self._mask = self._mask.to(self.sinusoids.device)
+        return self._mask
 
     # ---- checkpoint I/O ------------------------------------------------------------------
 
