@@ -292,12 +292,12 @@ class SMoDP(nn.Module):
     def predict_skill(self, c):
         sk = self.skill
         cn = sk.norm(c)
-        q = sk.attn.q(sk.query).expand(c.shape[0], 1, -1)
+        q = sk.attn.q(sk.query[None]).expand(c.shape[0], 1, -1)
         a = sk.attn.o(mha(q, sk.attn.k(cn), sk.attn.v(cn), self.cfg.n_heads))[:, 0]
         return sk.ffn(a)
 
     def step_embedding(self, t):
-        return self.time(self.sinusoids[t.long()].to(self.time.fc1.weight.dtype))
+        return self.time(self.sinusoids[t.long()].to(self.ctx.pos.dtype))
 
     def forward(self, images, proprio, goal, x_t, t):
         """The training forward. Returns a dict: eps_hat [B,H,A], z_hat [B,U], and per layer
