@@ -3,8 +3,9 @@
 //
 //   smodp_trainer_parity --params p.safetensors --batch b.safetensors --out grads.safetensors
 //                        --losses losses.json [--config tiny] [--pred pred.safetensors]
-//                        [--double] [--threads 2]
+//                        [--double] [--threads 2] [--time N]
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -38,12 +39,20 @@ smodp::trainer::Batch read_batch(const std::string& path, const smodp::models::M
 template <class T>
 int run(const smodp::models::Checkpoint& ck, const smodp::trainer::Batch& batch,
         const std::string& out, const std::string& losses_path, const std::string& pred_path,
-        int threads) {
+        int threads, int repeat) {
   using Core = smodp::trainer::ModelCore<T>;
   typename Core::Params params, grads;
   for (const auto& [name, v] : ck.tensors) params[name].assign(v.begin(), v.end());
   Core core(ck.config);
   const smodp::trainer::LossTerms l = core.forward_backward(params, batch, &grads, threads);
+  if (repeat > 0) {
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int r = 0; r < repeat; ++r) core.forward_backward(params, batch, &grads, threads);
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    std::fprintf(stderr, "forward_backward: %.2f ms per batch of %d (%d threads, mean of %d)\n",
+                 ms / repeat, batch.size, threads, repeat);
+  }
 
   smodp::models::SafeTensorsWriter w;
   for (const auto& spec : smodp::models::tensor_list(ck.config)) {
@@ -83,7 +92,7 @@ int main(int argc, char** argv) {
   CLI::App app{"Loss terms and gradients of one batch (parity with the PyTorch reference)"};
   std::string params, batch_path, out, losses, config, pred;
   bool use_double = false;
-  int threads = 2;
+  int threads = 2, repeat = 0;
   app.add_option("--params", params, "checkpoint (safetensors)")->required();
   app.add_option("--batch", batch_path, "batch (safetensors)")->required();
   app.add_option("--out", out, "gradients (safetensors)")->required();
@@ -92,6 +101,7 @@ int main(int argc, char** argv) {
   app.add_option("--pred", pred, "also write eps_hat, z_hat and router logits psi.<layer>");
   app.add_flag("--double", use_double, "compute in float64");
   app.add_option("--threads", threads, "worker threads");
+  app.add_option("--time", repeat, "also time this many extra forward/backward passes");
   CLI11_PARSE(app, argc, argv);
   try {
     smodp::models::ModelConfig cfg;
@@ -102,8 +112,8 @@ int main(int argc, char** argv) {
     }
     const smodp::models::Checkpoint ck = smodp::models::read_checkpoint(params, override_cfg);
     const smodp::trainer::Batch batch = read_batch(batch_path, ck.config);
-    return use_double ? run<double>(ck, batch, out, losses, pred, threads)
-                      : run<float>(ck, batch, out, losses, pred, threads);
+    return use_double ? run<double>(ck, batch, out, losses, pred, threads, repeat)
+                      : run<float>(ck, batch, out, losses, pred, threads, repeat);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "smodp_trainer_parity: %s\n", e.what());
     return 1;

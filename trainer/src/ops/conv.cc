@@ -6,10 +6,22 @@
 namespace smodp::trainer {
 namespace {
 
+// Output columns ox whose input column ox * stride + kx - 1 lies inside the image.
+inline void valid_columns(int side, int stride, int os, int lo[3], int hi[3]) {
+  for (int kx = 0; kx < 3; ++kx) {
+    lo[kx] = kx == 0 ? 1 : 0;  // ix = -1 at ox = 0 for the left tap
+    int h = os;
+    while (h > lo[kx] && (h - 1) * stride + kx - 1 >= side) --h;
+    hi[kx] = h;
+  }
+}
+
 // col[(ci * 9 + ky * 3 + kx)][oy * os + ox] = x[ci][(oy s + ky - 1) * side + ox s + kx - 1].
 template <class T>
 void im2col(const Mat<T>& x, int cin, int side, int stride, Mat<T>& col) {
   const int os = conv_out_side(side, stride);
+  int ox_lo[3], ox_hi[3];
+  valid_columns(side, stride, os, ox_lo, ox_hi);
   col.resize(cin * 9, os * os);
   for (int ci = 0; ci < cin; ++ci) {
     const T* src = x.row(ci).data();
@@ -23,11 +35,15 @@ void im2col(const Mat<T>& x, int cin, int side, int stride, Mat<T>& col) {
             for (int ox = 0; ox < os; ++ox) d[ox] = T(0);
             continue;
           }
-          const T* s = src + iy * side;
-          for (int ox = 0; ox < os; ++ox) {
-            const int ix = ox * stride + kx - 1;
-            d[ox] = (ix >= 0 && ix < side) ? s[ix] : T(0);
+          const T* s = src + iy * side + kx - 1;
+          const int lo = ox_lo[kx], hi = ox_hi[kx];
+          for (int ox = 0; ox < lo; ++ox) d[ox] = T(0);
+          if (stride == 1) {
+            for (int ox = lo; ox < hi; ++ox) d[ox] = s[ox];
+          } else {
+            for (int ox = lo; ox < hi; ++ox) d[ox] = s[ox * stride];
           }
+          for (int ox = hi; ox < os; ++ox) d[ox] = T(0);
         }
       }
     }
@@ -37,6 +53,8 @@ void im2col(const Mat<T>& x, int cin, int side, int stride, Mat<T>& col) {
 template <class T>
 void col2im_add(const Mat<T>& col, int cin, int side, int stride, Mat<T>& dx) {
   const int os = conv_out_side(side, stride);
+  int ox_lo[3], ox_hi[3];
+  valid_columns(side, stride, os, ox_lo, ox_hi);
   for (int ci = 0; ci < cin; ++ci) {
     T* dst = dx.row(ci).data();
     for (int ky = 0; ky < 3; ++ky) {
@@ -47,10 +65,8 @@ void col2im_add(const Mat<T>& col, int cin, int side, int stride, Mat<T>& dx) {
           if (iy < 0 || iy >= side) continue;
           T* d = dst + iy * side;
           const T* s = src + oy * os;
-          for (int ox = 0; ox < os; ++ox) {
-            const int ix = ox * stride + kx - 1;
-            if (ix >= 0 && ix < side) d[ix] += s[ox];
-          }
+          T* dd = d + kx - 1;
+          for (int ox = ox_lo[kx]; ox < ox_hi[kx]; ++ox) dd[ox * stride] += s[ox];
         }
       }
     }
