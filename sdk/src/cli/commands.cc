@@ -12,6 +12,7 @@ int run_inspect(int argc, char** argv);
 int run_verify(int argc, char** argv);
 int run_annotate(int argc, char** argv);
 int run_sim(int argc, char** argv);
+int run_eval(int argc, char** argv);
 
 const Command* commands(int* count) {
   static const Command kCommands[] = {
@@ -27,6 +28,7 @@ const Command* commands(int* count) {
       {"annotate", "segment demonstrations into skills with a vision-language model",
        run_annotate},
       {"sim", "the simulated robot: collect demonstrations, list tasks", run_sim},
+      {"eval", "closed-loop success rate of a model on a simulated suite", run_eval},
   };
   *count = static_cast<int>(sizeof(kCommands) / sizeof(kCommands[0]));
   return kCommands;
