@@ -7,8 +7,6 @@
 #include "kernels/kernels.h"
 #include "smodp/runtime/kernels.h"
 
-#define SMODP_KERNELS_SIMD 1
-
 #if defined(__aarch64__) && defined(__linux__)
 #include <asm/hwcap.h>
 #include <sys/auxv.h>
@@ -99,7 +97,7 @@ void linear_i8(KernelPath path, const int8_t* qa, const float* sa, int rows, int
                float* y, int y_stride, bool accumulate) {
   if (rows <= 0 || out <= 0) return;
   switch (path) {
-#if defined(__x86_64__) && SMODP_KERNELS_SIMD
+#if defined(__x86_64__)
     case KernelPath::kAvx2:
       return linear_i8_avx2(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y, y_stride,
                             accumulate);
@@ -107,7 +105,7 @@ void linear_i8(KernelPath path, const int8_t* qa, const float* sa, int rows, int
       return linear_i8_avx512vnni(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y,
                                   y_stride, accumulate);
 #endif
-#if defined(__aarch64__) && SMODP_KERNELS_SIMD
+#if defined(__aarch64__)
     case KernelPath::kNeonDot:
       return linear_i8_neondot(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y, y_stride,
                                accumulate);
@@ -122,12 +120,12 @@ void linear_f32(KernelPath path, const float* x, int rows, int x_stride, const f
                 int out, const float* bias, float* y, int y_stride, bool accumulate) {
   if (rows <= 0 || out <= 0) return;
   switch (path) {
-#if defined(__x86_64__) && SMODP_KERNELS_SIMD
+#if defined(__x86_64__)
     case KernelPath::kAvx2:
     case KernelPath::kAvx512Vnni:
       return linear_f32_avx2(x, rows, x_stride, w, in, out, bias, y, y_stride, accumulate);
 #endif
-#if defined(__aarch64__) && SMODP_KERNELS_SIMD
+#if defined(__aarch64__)
     case KernelPath::kNeonDot:
       return linear_f32_neon(x, rows, x_stride, w, in, out, bias, y, y_stride, accumulate);
 #endif
