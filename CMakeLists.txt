@@ -30,6 +30,10 @@ if(SMODP_RUNTIME_ONLY)
   set(SMODP_BUILD_BENCH OFF)
 endif()
 
+if(NOT SMODP_WITH_OPENCV)
+  set(SMODP_BUILD_SIM OFF)  # the simulator draws its contact sheets with OpenCV
+endif()
+
 if(SMODP_ASAN)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
@@ -53,6 +57,10 @@ if(SMODP_BUILD_TESTS)
   else()
     find_package(GTest REQUIRED)
   endif()
+endif()
+
+if(SMODP_WITH_OPENCV)
+  include(cmake/opencv.cmake)
 endif()
 
 add_subdirectory(models)

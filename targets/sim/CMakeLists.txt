@@ -11,4 +11,4 @@ file(GLOB SMODP_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.
 add_library(smodp_sim STATIC ${SMODP_SIM_SOURCES})
 target_include_directories(smodp_sim PUBLIC include PRIVATE src ${HDF5_INCLUDE_DIRS} ${MUJOCO_INCLUDE_DIR})
 target_link_libraries(smodp_sim PUBLIC ${MUJOCO_LIBRARY} ${OSMESA_LIBRARY} ${HDF5_C_LIBRARIES}
-                                       nlohmann_json::nlohmann_json smodp_models_io Threads::Threads)
+                                       nlohmann_json::nlohmann_json smodp_models_io smodp_sdk Threads::Threads smodp::opencv)

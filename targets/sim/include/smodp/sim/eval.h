@@ -1,0 +1,45 @@
+// `smodp eval`: closed-loop success of a .smodp policy on a simulated suite, through the SDK's
+// public API, with receding-horizon execution and parallel episodes.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace smodp::sim {
+
+struct EvalOptions {
+  std::string model;  // .smodp file
+  std::string suite = "multi";
+  int episodes = 10;       // per task, initial states 0 .. episodes-1 (at most 50)
+  std::vector<int> tasks;  // empty: every task
+  int workers = 0;         // 0: one per core
+  bool fp32 = false;       // require a float32 model (the verification path)
+  std::string kernel = "auto";
+  uint64_t seed = 0;          // chunk seeds derive from it, the task and the episode
+  int n_exec = 0;             // actions executed per chunk; 0: the model's n_exec
+  std::string contact_sheet;  // PNG of a few episodes' frames with the predicted skill
+  int sheet_episodes = 4;
+  bool progress = true;
+};
+
+struct TaskResult {
+  std::string name, instruction;
+  int episodes = 0, successes = 0;
+  double mean_steps = 0;
+};
+
+struct EvalResult {
+  double success_rate = 0;
+  int episodes = 0, successes = 0;
+  std::vector<TaskResult> tasks;
+  double seconds = 0;
+  double act_ms_median = 0;  // policy latency per chunk, over all chunks
+  int64_t chunks = 0;
+  std::string to_json() const;
+};
+
+// Throws std::runtime_error with a clear message (missing model, mismatched config, ...).
+EvalResult evaluate(const EvalOptions& opts);
+
+}  // namespace smodp::sim

@@ -1,0 +1,281 @@
+#include "smodp/sim/eval.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "contact_sheet.h"
+#include "sim_random.h"
+#include "smodp/models/text_encoder.h"
+#include "smodp/sdk/policy_runner.h"
+#include "smodp/sim/env.h"
+#include "smodp/sim/tasks.h"
+
+namespace smodp::sim {
+namespace {
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+struct Job {
+  int task, episode;
+};
+
+struct EpisodeOutcome {
+  bool success = false;
+  int steps = 0;
+  std::vector<double> act_ms;
+};
+
+void check_model(const models::ModelConfig& c, const std::string& path) {
+  auto need = [&](bool ok, const std::string& what) {
+    if (!ok) throw std::runtime_error(path + ": not a policy for the simulated robot: " + what);
+  };
+  need(c.action_dim == 7, "action_dim must be 7");
+  need(c.proprio_dim == 9, "proprio_dim must be 9 (hand pose 7 + fingers 2)");
+  need(c.n_views == 2, "n_views must be 2 (agentview, eye_in_hand)");
+}
+
+EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& suite, int t, int e,
+                           const EvalOptions& o, SheetStrip* strip) {
+  const auto& cfg = runner.config();
+  const Task& task = suite.tasks[t];
+  int task_index = runner.find_task(task.name);
+  if (task_index < 0) task_index = runner.find_task(task.instruction);
+  std::vector<float> goal_vec;
+  runtime::Goal goal;
+  if (task_index >= 0) {
+    goal = runtime::Goal::task(task_index);
+  } else {  // not in the model's table: the built-in encoder's embedding of the instruction
+    goal_vec = models::lexical_embedding(task.instruction, cfg.text_dim);
+    goal = runtime::Goal::raw(goal_vec.data(), cfg.text_dim);
+  }
+  const int n_exec = o.n_exec > 0 ? std::min(o.n_exec, cfg.horizon) : cfg.n_exec;
+  const int S = cfg.image_size, F = cfg.n_frames;
+  const size_t frame = static_cast<size_t>(S) * S * 3;
+  // history[view][frame]: oldest first; at the start the first frame is repeated.
+  std::vector<std::vector<uint8_t>> history(2 * F, std::vector<uint8_t>(frame));
+  std::vector<const uint8_t*> images(2 * F);
+  std::vector<float> chunk(static_cast<size_t>(cfg.horizon) * cfg.action_dim);
+  float proprio[9];
+  Observation ob;
+  EpisodeOutcome out;
+  env.reset(initial_state(suite, t, e));
+  int in_chunk = n_exec, chunk_index = 0;
+  bool first = true;
+  std::string skill;
+  while (!env.done()) {
+    env.observe(&ob);
+    for (int v = 0; v < 2; ++v) {
+      const auto& img = v == 0 ? ob.agentview : ob.eye_in_hand;
+      if (first) {
+        for (int f = 0; f < F; ++f) history[v * F + f] = img;
+      } else {
+        for (int f = 0; f + 1 < F; ++f) history[v * F + f].swap(history[v * F + f + 1]);
+        history[v * F + F - 1] = img;
+      }
+    }
+    first = false;
+    if (in_chunk >= n_exec) {
+      for (int i = 0; i < 2 * F; ++i) images[i] = history[i].data();
+      std::copy(ob.joint_states, ob.joint_states + 7, proprio);
+      std::copy(ob.gripper_states, ob.gripper_states + 2, proprio + 7);
+      runtime::Observation obs;
+      obs.images = images.data();
+      obs.image_count = 2 * F;
+      obs.image_width = obs.image_height = S;
+      obs.proprio = proprio;
+      obs.proprio_dim = 9;
+      runtime::ActResult res;
+      const uint64_t seed =
+          hash_seed("eval", o.seed, static_cast<uint64_t>(t) << 32 | e) + chunk_index;
+      const auto t0 = Clock::now();
+      const runtime::Status s = runner.act(obs, goal, seed, &res);
+      out.act_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      if (!s.ok())
+        throw std::runtime_error(std::string("policy error: ") + runtime::to_string(s.code) + ": " +
+                                 s.message);
+      std::copy(res.actions, res.actions + chunk.size(), chunk.begin());
+      skill = res.skill_label ? res.skill_label : "";
+      in_chunk = 0;
+      ++chunk_index;
+    }
+    if (strip) strip->add(ob.agentview, ob.eye_in_hand, S, env.steps(), skill);
+    env.step(chunk.data() + static_cast<size_t>(in_chunk) * cfg.action_dim);
+    ++in_chunk;
+  }
+  out.success = env.success();
+  out.steps = env.steps();
+  if (strip) strip->finish(out.success);
+  return out;
+}
+
+}  // namespace
+
+std::string EvalResult::to_json() const {
+  json j;
+  j["success_rate"] = success_rate;
+  j["episodes"] = episodes;
+  j["successes"] = successes;
+  j["seconds"] = seconds;
+  j["chunks"] = chunks;
+  j["act_ms_median"] = act_ms_median;
+  json ts = json::array();
+  for (const auto& t : tasks)
+    ts.push_back(
+        {{"name", t.name},
+         {"instruction", t.instruction},
+         {"episodes", t.episodes},
+         {"successes", t.successes},
+         {"success_rate", t.episodes ? static_cast<double>(t.successes) / t.episodes : 0.0},
+         {"mean_steps", t.mean_steps}});
+  j["tasks"] = ts;
+  return j.dump(2);
+}
+
+EvalResult evaluate(const EvalOptions& o) {
+  const auto t0 = Clock::now();
+  const Suite suite = make_suite(o.suite);
+  if (o.episodes <= 0 || o.episodes > kInitialStatesPerTask)
+    throw std::runtime_error("eval: --episodes must be in [1, 50] (the fixed initial states)");
+  std::vector<int> tasks = o.tasks;
+  if (tasks.empty())
+    for (size_t t = 0; t < suite.tasks.size(); ++t) tasks.push_back(static_cast<int>(t));
+  for (int t : tasks)
+    if (t < 0 || t >= static_cast<int>(suite.tasks.size()))
+      throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range");
+  sdk::RunnerOptions ro;
+  ro.policy.fp32 = o.fp32;
+  if (!runtime::parse_kernel_path(o.kernel.c_str(), &ro.policy.kernel))
+    throw std::runtime_error("eval: unknown kernel '" + o.kernel + "'");
+  {  // fail early, in this process, for a bad model
+    std::string err;
+    auto probe = sdk::PolicyRunner::load(o.model, ro, &err);
+    if (!probe) throw std::runtime_error(err);
+    check_model(probe->config(), o.model);
+  }
+  std::vector<Job> jobs;
+  for (int e = 0; e < o.episodes; ++e)
+    for (int t : tasks) jobs.push_back({t, e});
+  int workers = o.workers > 0 ? o.workers : static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
+  workers = std::max(1, std::min<int>(workers, static_cast<int>(jobs.size())));
+  const std::string sheet_dir = o.contact_sheet.empty() ? "" : o.contact_sheet + ".parts";
+  if (!sheet_dir.empty()) {
+    std::filesystem::remove_all(sheet_dir);
+    std::filesystem::create_directories(sheet_dir);
+  }
+
+  // Worker processes, each with its own policy (the model pages are shared) and renderer;
+  // one JSON line per finished episode comes back through a pipe.
+  int fds[2];
+  if (::pipe(fds) != 0) throw std::runtime_error("eval: pipe failed");
+  std::vector<pid_t> pids;
+  for (int w = 0; w < workers; ++w) {
+    const pid_t pid = ::fork();
+    if (pid < 0) throw std::runtime_error("eval: fork failed");
+    if (pid == 0) {
+      ::close(fds[0]);
+      int rc = 0;
+      try {
+        std::string err;
+        auto runner = sdk::PolicyRunner::load(o.model, ro, &err);
+        if (!runner) throw std::runtime_error(err);
+        int env_task = -1;
+        std::unique_ptr<SimEnv> env;
+        for (size_t j = w; j < jobs.size(); j += workers) {
+          const Job& job = jobs[j];
+          if (job.task != env_task) {
+            env = std::make_unique<SimEnv>(suite.tasks[job.task], runner->config().image_size);
+            env_task = job.task;
+          }
+          std::unique_ptr<SheetStrip> strip;
+          if (!sheet_dir.empty() && static_cast<int>(j) < o.sheet_episodes)
+            strip = std::make_unique<SheetStrip>(sheet_dir, static_cast<int>(j),
+                                                 suite.tasks[job.task].instruction);
+          const auto r = run_episode(*runner, *env, suite, job.task, job.episode, o, strip.get());
+          const std::string line = json{{"task", job.task},
+                                        {"episode", job.episode},
+                                        {"success", r.success},
+                                        {"steps", r.steps},
+                                        {"act_ms", r.act_ms}}
+                                       .dump() +
+                                   "\n";
+          if (::write(fds[1], line.data(), line.size()) != static_cast<ssize_t>(line.size()))
+            rc = 1;
+        }
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "\neval worker: %s\n", e.what());
+        rc = 1;
+      }
+      ::close(fds[1]);
+      ::_exit(rc);
+    }
+    pids.push_back(pid);
+  }
+  ::close(fds[1]);
+  EvalResult res;
+  std::vector<TaskResult> per(suite.tasks.size());
+  std::vector<double> act_ms;
+  std::string buf;
+  char tmp[4096];
+  ssize_t n;
+  int done = 0;
+  while ((n = ::read(fds[0], tmp, sizeof(tmp))) > 0) {
+    buf.append(tmp, static_cast<size_t>(n));
+    size_t nl;
+    while ((nl = buf.find('\n')) != std::string::npos) {
+      const json j = json::parse(buf.substr(0, nl));
+      buf.erase(0, nl + 1);
+      TaskResult& tr = per[j["task"].get<int>()];
+      tr.episodes += 1;
+      tr.successes += j["success"].get<bool>();
+      tr.mean_steps += j["steps"].get<int>();
+      for (double x : j["act_ms"]) act_ms.push_back(x);
+      ++done;
+      if (o.progress) {
+        const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+        int succ = 0;
+        for (const auto& p : per) succ += p.successes;
+        std::fprintf(stderr, "\reval %s: %d/%zu episodes, %d successes (%.0f%%)  %.0f s",
+                     o.suite.c_str(), done, jobs.size(), succ, 100.0 * succ / done, s);
+      }
+    }
+  }
+  ::close(fds[0]);
+  bool failed = false;
+  for (pid_t p : pids) {
+    int st = 0;
+    ::waitpid(p, &st, 0);
+    failed = failed || !WIFEXITED(st) || WEXITSTATUS(st) != 0;
+  }
+  if (o.progress) std::fprintf(stderr, "\n");
+  if (failed) throw std::runtime_error("eval: a worker failed (see above)");
+  for (int t : tasks) {
+    TaskResult tr = per[t];
+    tr.name = suite.tasks[t].name;
+    tr.instruction = suite.tasks[t].instruction;
+    if (tr.episodes) tr.mean_steps /= tr.episodes;
+    res.episodes += tr.episodes;
+    res.successes += tr.successes;
+    res.tasks.push_back(tr);
+  }
+  res.success_rate = res.episodes ? static_cast<double>(res.successes) / res.episodes : 0.0;
+  res.chunks = static_cast<int64_t>(act_ms.size());
+  if (!act_ms.empty()) {
+    std::nth_element(act_ms.begin(), act_ms.begin() + act_ms.size() / 2, act_ms.end());
+    res.act_ms_median = act_ms[act_ms.size() / 2];
+  }
+  if (!sheet_dir.empty()) assemble_contact_sheet(sheet_dir, o.contact_sheet, o.sheet_episodes);
+  res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return res;
+}
+
+}  // namespace smodp::sim
