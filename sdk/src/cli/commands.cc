@@ -6,6 +6,8 @@ namespace smodp::cli {
 int run_init(int argc, char** argv);
 int run_act(int argc, char** argv);
 int run_bench(int argc, char** argv);
+int run_act(int argc, char** argv);
+int run_bench(int argc, char** argv);
 int run_train(int argc, char** argv);
 int run_convert(int argc, char** argv);
 int run_inspect(int argc, char** argv);
@@ -17,6 +19,8 @@ int run_eval(int argc, char** argv);
 const Command* commands(int* count) {
   static const Command kCommands[] = {
       {"init", "write a randomly initialised checkpoint of a config", run_init},
+      {"act", "sample one action chunk from a model file, printed as JSON", run_act},
+      {"bench", "per-chunk latency of a model file against the machine's floor", run_bench},
       {"act", "sample one action chunk from a model file, printed as JSON", run_act},
       {"bench", "per-chunk latency of a model file against the machine's floor", run_bench},
       {"train", "train a policy from HDF5 demonstrations and skill annotations", run_train},

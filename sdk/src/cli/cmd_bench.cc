@@ -1,0 +1,168 @@
+// `smodp bench`: per-chunk latency of a model file against the machine's floor, measured in
+// the same run.
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "smodp/models/diffusion.h"
+#include "smodp/runtime/cost.h"
+#include "smodp/runtime/model.h"
+#include "smodp/runtime/policy.h"
+// The floor measurements are runtime internals (not public API); the tool reads them in place.
+#include "../../../runtime/src/kernels/floor.h"
+
+namespace smodp::cli {
+
+int run_bench(int argc, char** argv) {
+  CLI::App app{
+      "Benchmark act() on a .smodp model: per-chunk median and p99 latency, and the "
+      "machine's floor for the same chunk (weight bytes / read bandwidth, MACs / int8 "
+      "MAC rate) measured in the same run.",
+      "smodp bench"};
+  std::string model, kernel = "auto";
+  int threads = 1, chunks = 20;
+  bool dense = false, json = false, fp32 = false;
+  app.add_option("--model,-m", model, "model file (.smodp)")->required();
+  app.add_option("--threads", threads, "worker threads (this runtime runs act() on 1)")
+      ->capture_default_str();
+  app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, vnni, neon")
+      ->capture_default_str();
+  app.add_flag("--dense", dense, "run every expert on every token with masked gates");
+  app.add_flag("--fp32", fp32, "float32 path (needs a --quantize none model)");
+  app.add_option("--chunks", chunks, "timed chunks (after one warm-up chunk)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  app.add_flag("--json", json, "print the result as JSON");
+  CLI11_PARSE(app, argc, argv);
+  if (threads != 1) {
+    std::fprintf(stderr,
+                 "smodp bench: only --threads 1 is supported: act() runs on the "
+                 "calling thread\n");
+    return 2;
+  }
+  runtime::PolicyOptions opts;
+  if (!runtime::parse_kernel_path(kernel.c_str(), &opts.kernel)) {
+    std::fprintf(stderr, "smodp bench: unknown kernel path '%s'\n", kernel.c_str());
+    return 2;
+  }
+  opts.dense_experts = dense;
+  opts.fp32 = fp32;
+
+  const int fd = ::open(model.c_str(), O_RDONLY);
+  struct stat st;
+  if (fd < 0 || fstat(fd, &st) != 0 || st.st_size <= 0) {
+    std::fprintf(stderr, "smodp bench: cannot read %s\n", model.c_str());
+    if (fd >= 0) ::close(fd);
+    return 1;
+  }
+  const size_t size = static_cast<size_t>(st.st_size);
+  void* map = mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+  ::close(fd);
+  if (map == MAP_FAILED) {
+    std::fprintf(stderr, "smodp bench: cannot map %s\n", model.c_str());
+    return 1;
+  }
+  int rc = 0;
+  void* arena = nullptr;
+  do {
+    runtime::ModelView view;
+    runtime::Status s = runtime::load_model(map, size, &view);
+    if (!s.ok()) {
+      std::fprintf(stderr, "smodp bench: %s: %s\n", runtime::to_string(s.code), s.message);
+      rc = 1;
+      break;
+    }
+    const auto& c = view.config();
+    arena = std::aligned_alloc(runtime::kArenaAlignment, (view.arena_bytes() + 63) / 64 * 64);
+    runtime::Policy policy;
+    s = runtime::Policy::create(view, arena, view.arena_bytes(), opts, &policy);
+    if (!s.ok()) {
+      std::fprintf(stderr, "smodp bench: %s: %s\n", runtime::to_string(s.code), s.message);
+      rc = 1;
+      break;
+    }
+    std::vector<std::vector<uint8_t>> images(c.n_views * c.n_frames);
+    std::vector<const uint8_t*> ptrs;
+    const size_t px = static_cast<size_t>(c.image_size) * c.image_size * 3;
+    for (size_t i = 0; i < images.size(); ++i) {
+      images[i].resize(px);
+      for (size_t k = 0; k < px; ++k)
+        images[i][k] = static_cast<uint8_t>(models::noise_word(i, k) >> 56);
+      ptrs.push_back(images[i].data());
+    }
+    std::vector<float> proprio(c.proprio_dim, 0.1f), goal(c.text_dim, 0.0f);
+    for (int i = 0; i < c.text_dim; ++i) goal[i] = (i % 7) * 0.05f - 0.15f;
+    runtime::Observation obs;
+    obs.images = ptrs.data();
+    obs.image_count = static_cast<int>(ptrs.size());
+    obs.image_width = obs.image_height = c.image_size;
+    obs.proprio = proprio.data();
+    obs.proprio_dim = c.proprio_dim;
+    const runtime::Goal g = view.task_count() > 0 ? runtime::Goal::task(0)
+                                                  : runtime::Goal::raw(goal.data(), c.text_dim);
+    runtime::ActResult r;
+    std::vector<double> ms;
+    for (int i = 0; i <= chunks && s.ok(); ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      s = policy.act(obs, g, static_cast<uint64_t>(i), &r);
+      const auto t1 = std::chrono::steady_clock::now();
+      if (i > 0) ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    }
+    if (!s.ok()) {
+      std::fprintf(stderr, "smodp bench: %s: %s\n", runtime::to_string(s.code), s.message);
+      rc = 1;
+      break;
+    }
+    std::sort(ms.begin(), ms.end());
+    const double median = ms[ms.size() / 2];
+    const double p99 = ms[std::min(ms.size() - 1, static_cast<size_t>(0.99 * ms.size()))];
+
+    // The floor, measured now on this machine: DRAM read bandwidth over a buffer far beyond
+    // the last-level cache, and the int8 MAC rate of the kernel path in use.
+    const size_t bw_bytes = size_t{256} << 20;
+    std::vector<uint8_t> buf(bw_bytes, 1);
+    const double gbps = runtime::kernels::measure_read_bandwidth(buf.data(), buf.size());
+    const double mac_rate = runtime::kernels::measure_i8_mac_rate(policy.kernel_path());
+    const runtime::ChunkCost cost = runtime::chunk_cost(view, dense);
+    const double bw_ms = static_cast<double>(cost.weight_bytes) / (gbps * 1e9) * 1e3;
+    const double mac_ms = static_cast<double>(cost.macs) / mac_rate * 1e3;
+    const double floor_ms = std::max(bw_ms, mac_ms);
+    if (json) {
+      std::printf(
+          "{\"model\": \"%s\", \"kernel\": \"%s\", \"dense\": %s, \"fp32\": %s, \"chunks\": %d, "
+          "\"median_ms\": %.4f, \"p99_ms\": %.4f, \"weight_bytes\": %llu, \"macs\": %llu, "
+          "\"read_gbps\": %.3f, \"i8_gmacs\": %.3f, \"floor_ms\": %.4f, "
+          "\"ratio_to_floor\": %.3f}\n",
+          c.name, runtime::to_string(policy.kernel_path()), dense ? "true" : "false",
+          fp32 ? "true" : "false", chunks, median, p99,
+          static_cast<unsigned long long>(cost.weight_bytes),
+          static_cast<unsigned long long>(cost.macs), gbps, mac_rate / 1e9, floor_ms,
+          median / floor_ms);
+    } else {
+      std::printf("model %s, kernel %s, %s experts%s, %d chunks\n", c.name,
+                  runtime::to_string(policy.kernel_path()), dense ? "dense" : "sparse",
+                  fp32 ? ", fp32" : "", chunks);
+      std::printf("  latency   median %.3f ms   p99 %.3f ms\n", median, p99);
+      std::printf("  chunk     %.1f MB of weights read, %.3f GMAC\n", cost.weight_bytes / 1e6,
+                  cost.macs / 1e9);
+      std::printf("  machine   read %.2f GB/s, int8 %.2f GMAC/s\n", gbps, mac_rate / 1e9);
+      std::printf("  floor     %.3f ms (memory %.3f ms, compute %.3f ms); median / floor %.2f\n",
+                  floor_ms, bw_ms, mac_ms, median / floor_ms);
+    }
+  } while (false);
+  std::free(arena);
+  munmap(map, size);
+  return rc;
+}
+
+}  // namespace smodp::cli
