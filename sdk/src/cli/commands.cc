@@ -6,8 +6,6 @@ namespace smodp::cli {
 int run_init(int argc, char** argv);
 int run_act(int argc, char** argv);
 int run_bench(int argc, char** argv);
-int run_act(int argc, char** argv);
-int run_bench(int argc, char** argv);
 int run_train(int argc, char** argv);
 int run_convert(int argc, char** argv);
 int run_inspect(int argc, char** argv);
@@ -15,12 +13,11 @@ int run_verify(int argc, char** argv);
 int run_annotate(int argc, char** argv);
 int run_sim(int argc, char** argv);
 int run_eval(int argc, char** argv);
+int run_demo(int argc, char** argv);
 
 const Command* commands(int* count) {
   static const Command kCommands[] = {
       {"init", "write a randomly initialised checkpoint of a config", run_init},
-      {"act", "sample one action chunk from a model file, printed as JSON", run_act},
-      {"bench", "per-chunk latency of a model file against the machine's floor", run_bench},
       {"act", "sample one action chunk from a model file, printed as JSON", run_act},
       {"bench", "per-chunk latency of a model file against the machine's floor", run_bench},
       {"train", "train a policy from HDF5 demonstrations and skill annotations", run_train},
@@ -33,6 +30,7 @@ const Command* commands(int* count) {
        run_annotate},
       {"sim", "the simulated robot: collect demonstrations, list tasks", run_sim},
       {"eval", "closed-loop success rate of a model on a simulated suite", run_eval},
+      {"demo", "the whole pipeline on the simulated robot, with a summary", run_demo},
   };
   *count = static_cast<int>(sizeof(kCommands) / sizeof(kCommands[0]));
   return kCommands;

@@ -121,22 +121,25 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
 }  // namespace
 
 std::string EvalResult::to_json() const {
-  json j;
+  // Ordered, so success_rate comes first for anyone reading the file by eye or by head.
+  nlohmann::ordered_json j;
   j["success_rate"] = success_rate;
   j["episodes"] = episodes;
   j["successes"] = successes;
   j["seconds"] = seconds;
   j["chunks"] = chunks;
   j["act_ms_median"] = act_ms_median;
-  json ts = json::array();
-  for (const auto& t : tasks)
-    ts.push_back(
-        {{"name", t.name},
-         {"instruction", t.instruction},
-         {"episodes", t.episodes},
-         {"successes", t.successes},
-         {"success_rate", t.episodes ? static_cast<double>(t.successes) / t.episodes : 0.0},
-         {"mean_steps", t.mean_steps}});
+  nlohmann::ordered_json ts = nlohmann::ordered_json::array();
+  for (const auto& t : tasks) {
+    nlohmann::ordered_json e;
+    e["name"] = t.name;
+    e["instruction"] = t.instruction;
+    e["success_rate"] = t.episodes ? static_cast<double>(t.successes) / t.episodes : 0.0;
+    e["episodes"] = t.episodes;
+    e["successes"] = t.successes;
+    e["mean_steps"] = t.mean_steps;
+    ts.push_back(e);
+  }
   j["tasks"] = ts;
   return j.dump(2);
 }
