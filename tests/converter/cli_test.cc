@@ -1,0 +1,161 @@
+// The `smodp convert / verify / inspect` commands, run as a user runs them.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "smodp/converter/convert.h"
+#include "smodp/converter/describe.h"
+#include "smodp/models/config_json.h"
+#include "smodp/models/tensors.h"
+
+#ifdef SMODP_CLI
+namespace smodp {
+namespace {
+
+struct Run {
+  int status;
+  std::string out;
+};
+
+Run run(const std::string& args) {
+  const std::string cmd = std::string(SMODP_CLI) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  Run r{-1, ""};
+  if (!p) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.out.append(buf, n);
+  const int st = pclose(p);
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  std::ofstream(path) << text;
+}
+
+class Cli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = ::testing::TempDir() + "/smodp_cli_test";
+    std::string mk = "mkdir -p " + dir_;
+    ASSERT_EQ(std::system(mk.c_str()), 0);
+    ASSERT_EQ(run("init --config tiny --seed 1 -o " + dir_ + "/tiny.safetensors").status, 0);
+    write_text(dir_ + "/tasks.json",
+               R"([{"name": "pick", "instruction": "pick up the red block"},
+                   {"name": "open", "instruction": "open the top drawer"}])");
+    write_text(dir_ + "/skills.json", R"(["reach the block", "grasp the block", "lift"])");
+  }
+  static std::string dir_;
+};
+std::string Cli::dir_;
+
+TEST_F(Cli, ConvertVerifyInspectJson) {
+  const std::string model = dir_ + "/tiny.smodp";
+  const auto c = run("convert " + dir_ + "/tiny.safetensors -o " + model + " --tasks " + dir_ +
+                     "/tasks.json --skills " + dir_ + "/skills.json");
+  ASSERT_EQ(c.status, 0) << c.out;
+  EXPECT_NE(c.out.find("quantization: 16 int8 tensors"), std::string::npos) << c.out;
+  const auto v = run("verify " + model);
+  EXPECT_EQ(v.status, 0) << v.out;
+  EXPECT_NE(v.out.find("OK"), std::string::npos);
+
+  const auto i = run("inspect --json " + model);
+  ASSERT_EQ(i.status, 0) << i.out;
+  const auto r = nlohmann::json::parse(i.out);
+  const auto cfg = models::load_config("tiny");
+  EXPECT_EQ(r["config"]["name"], "tiny");
+  EXPECT_EQ(r["parameters"].get<int64_t>(), models::parameter_count(cfg));
+  EXPECT_EQ(r["tasks"].size(), 2u);
+  EXPECT_EQ(r["skills"][2], "lift");
+  EXPECT_EQ(r["checksums"], "verified");
+  EXPECT_EQ(r["provenance"]["source_name"], "tiny.safetensors");
+  EXPECT_EQ(r["provenance"]["source_sha256"].get<std::string>().size(), 64u);
+  EXPECT_EQ(r["file_bytes"].get<uint64_t>(), r["file_bytes"].get<uint64_t>());
+
+  // Per-expert bytes add up to the experts module; modules add up to all weights.
+  uint64_t experts = 0, experts_int8 = 0, experts_scales = 0;
+  ASSERT_EQ(r["experts"].size(), static_cast<size_t>(cfg.n_layers * cfg.n_experts));
+  for (const auto& e : r["experts"]) {
+    // fc1 [F, D] and fc2 [D, F] as int8 rows padded to 64, one scale per row, f32 biases.
+    const uint64_t F = cfg.expert_hidden, D = cfg.d_model;
+    EXPECT_EQ(e["int8_data_bytes"].get<uint64_t>(),
+              F * ((D + 63) / 64 * 64) + D * ((F + 63) / 64 * 64));
+    EXPECT_EQ(e["scale_bytes"].get<uint64_t>(), 4 * (F + D));
+    EXPECT_EQ(e["f32_bytes"].get<uint64_t>(), 4 * (F + D));
+    experts += e["bytes"].get<uint64_t>();
+    experts_int8 += e["int8_data_bytes"].get<uint64_t>();
+    experts_scales += e["scale_bytes"].get<uint64_t>();
+  }
+  uint64_t modules = 0;
+  bool found = false;
+  for (const auto& m : r["modules"]) {
+    modules += m["bytes"].get<uint64_t>();
+    if (m["module"] == "experts") {
+      found = true;
+      EXPECT_EQ(m["bytes"].get<uint64_t>(), experts);
+      EXPECT_EQ(m["int8_data_bytes"].get<uint64_t>(), experts_int8);
+      EXPECT_EQ(m["scale_bytes"].get<uint64_t>(), experts_scales);
+    } else {
+      EXPECT_EQ(m["int8_data_bytes"].get<uint64_t>(), 0u);
+    }
+  }
+  EXPECT_TRUE(found);
+  EXPECT_EQ(modules, r["weight_bytes"].get<uint64_t>());
+  EXPECT_EQ(r["weight_bytes"].get<uint64_t>(),
+            r["quantization"]["file_weight_bytes"].get<uint64_t>());
+  EXPECT_LT(r["weight_bytes"].get<uint64_t>(), r["file_bytes"].get<uint64_t>());
+  uint64_t arena = 0;
+  for (const auto& b : r["plan"]["buffers"])
+    arena = std::max(arena, b["offset"].get<uint64_t>() + b["size"].get<uint64_t>());
+  EXPECT_LE(arena, r["arena_bytes"].get<uint64_t>());
+
+  const auto text = run("inspect " + model);
+  EXPECT_EQ(text.status, 0);
+  EXPECT_NE(text.out.find("layer/expert"), std::string::npos) << text.out;
+}
+
+TEST_F(Cli, VerifyFailsOnDamageAndOnGarbage) {
+  const std::string model = dir_ + "/damaged.smodp";
+  ASSERT_EQ(run("convert " + dir_ + "/tiny.safetensors -o " + model).status, 0);
+  {
+    std::fstream f(model, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(0, std::ios::end);
+    f.seekp(static_cast<std::streamoff>(f.tellg()) / 2);  // inside a tensor's data
+    char c = 0x55;
+    f.write(&c, 1);
+  }
+  const auto v = run("verify " + model);
+  EXPECT_EQ(v.status, 1) << v.out;
+  EXPECT_NE(v.out.find("checksum mismatch"), std::string::npos) << v.out;
+  const auto i = run("inspect " + model);
+  EXPECT_EQ(i.status, 1);
+  EXPECT_NE(i.out.find("MISMATCH"), std::string::npos) << i.out;
+  write_text(dir_ + "/junk.smodp", "not a model at all");
+  EXPECT_EQ(run("verify " + dir_ + "/junk.smodp").status, 1);
+  EXPECT_EQ(run("verify " + dir_ + "/missing.smodp").status, 1);
+}
+
+TEST_F(Cli, ConvertRejectsAMismatchedConfigAndBadTables) {
+  const auto c = run("convert " + dir_ + "/tiny.safetensors --config edge -o " + dir_ + "/x.smodp");
+  EXPECT_EQ(c.status, 1);
+  EXPECT_NE(c.out.find("does not match"), std::string::npos) << c.out;
+  write_text(dir_ + "/bad_tasks.json", R"([{"name": "a"}])");
+  const auto t = run("convert " + dir_ + "/tiny.safetensors -o " + dir_ + "/x.smodp --tasks " +
+                     dir_ + "/bad_tasks.json");
+  EXPECT_EQ(t.status, 1);
+  EXPECT_NE(t.out.find("bad_tasks.json: task 0: missing \"instruction\""), std::string::npos)
+      << t.out;
+  for (const char* q : {"none", "all"})
+    EXPECT_EQ(
+        run(std::string("convert ") + dir_ + "/tiny.safetensors -o " + dir_ + "/q.smodp -q " + q)
+            .status,
+        0);
+}
+
+}  // namespace
+}  // namespace smodp
+#endif
