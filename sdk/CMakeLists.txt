@@ -7,6 +7,13 @@ file(GLOB SMODP_SDK_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/ap
 add_library(smodp_sdk STATIC ${SMODP_SDK_SOURCES})
 target_include_directories(smodp_sdk PUBLIC include)
 target_link_libraries(smodp_sdk PUBLIC smodp_runtime)
+if(SMODP_WITH_OPENCV)
+  add_subdirectory(src/preprocess)
+endif()
+if(SMODP_WITH_DDS AND SMODP_WITH_OPENCV)  # the node preprocesses camera frames with OpenCV
+  add_subdirectory(src/dds)
+endif()
+add_subdirectory(src/capi)
 
 # Commands are one file each (src/cli/cmd_*.cc); commands.cc lists them.
 file(GLOB SMODP_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/*.cc)
@@ -16,6 +23,10 @@ target_link_libraries(smodp PRIVATE smodp_models_io smodp_sdk smodp_runtime CLI1
 if(SMODP_BUILD_SIM)
   target_link_libraries(smodp PRIVATE smodp_sim)
   target_compile_definitions(smodp PRIVATE SMODP_HAVE_SIM=1)
+endif()
+if(TARGET smodp_dds)
+  target_link_libraries(smodp PRIVATE smodp_dds)
+  target_compile_definitions(smodp PRIVATE SMODP_HAVE_DDS=1)
 endif()
 foreach(lib smodp_converter smodp_trainer smodp_annotate)
   if(TARGET ${lib})

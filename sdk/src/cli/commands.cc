@@ -13,6 +13,7 @@ int run_verify(int argc, char** argv);
 int run_annotate(int argc, char** argv);
 int run_sim(int argc, char** argv);
 int run_eval(int argc, char** argv);
+int run_node(int argc, char** argv);
 int run_demo(int argc, char** argv);
 
 const Command* commands(int* count) {
@@ -30,6 +31,8 @@ const Command* commands(int* count) {
        run_annotate},
       {"sim", "the simulated robot: collect demonstrations, list tasks", run_sim},
       {"eval", "closed-loop success rate of a model on a simulated suite", run_eval},
+      {"node", "the policy node: cameras and joint states in, action chunks out over DDS",
+       run_node},
       {"demo", "the whole pipeline on the simulated robot, with a summary", run_demo},
   };
   *count = static_cast<int>(sizeof(kCommands) / sizeof(kCommands[0]));
