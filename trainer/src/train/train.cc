@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "loss_log.h"
 #include "smodp/models/checkpoint.h"
@@ -44,19 +45,23 @@ class StopOnSignal {
   void (*old_term_)(int);
 };
 
-// The task and skill tables the converter puts into the .smodp file.
-std::map<std::string, std::string> table_metadata(const TrainingSet& set) {
+// The task and skill tables the converter puts into the .smodp file, in the JSON its --tasks
+// and --skills options read. Task names are the demo files' stems, made unique.
+std::pair<std::string, std::string> table_json(const TrainingSet& set) {
   nlohmann::json tasks = nlohmann::json::array(), skills = nlohmann::json::array();
+  std::set<std::string> used;
   for (size_t i = 0; i < set.tasks.size(); ++i) {
-    std::string name;
-    for (size_t d = 0; d < set.demos.size() && name.empty(); ++d)
-      if (set.demo_task[d] == static_cast<int>(i)) name = set.demos[d].file_stem;
+    std::string stem;
+    for (size_t d = 0; d < set.demos.size() && stem.empty(); ++d)
+      if (set.demo_task[d] == static_cast<int>(i)) stem = set.demos[d].file_stem;
+    std::string name = stem;
+    for (int k = 2; !used.insert(name).second; ++k) name = stem + "_" + std::to_string(k);
     tasks.push_back(
         {{"name", name}, {"instruction", set.tasks[i]}, {"embedding", set.task_embedding[i]}});
   }
   for (size_t i = 0; i < set.labels.size(); ++i)
     skills.push_back({{"label", set.labels[i]}, {"embedding", set.label_unit[i]}});
-  return {{"smodp.tasks", tasks.dump()}, {"smodp.skills", skills.dump()}};
+  return {tasks.dump(), skills.dump()};
 }
 
 class Progress {
@@ -144,7 +149,12 @@ TrainSummary train(const TrainOptions& o) {
     st.batch = o.batch;
     st.freeze = o.freeze;
   }
-  st.metadata = table_metadata(set);
+  const auto [tasks_json, skills_json] = table_json(set);
+  st.metadata = {{"smodp.tasks", tasks_json}, {"smodp.skills", skills_json}};
+  models::write_file_atomic((fs::path(o.out_dir) / "tasks.json").string(), tasks_json.data(),
+                            tasks_json.size());
+  models::write_file_atomic((fs::path(o.out_dir) / "skills.json").string(), skills_json.data(),
+                            skills_json.size());
 
   AdamW opt(cfg, o.freeze, o.adamw);
   if (!st.adam_m.empty()) {
@@ -224,8 +234,11 @@ TrainSummary train(const TrainOptions& o) {
   if (stopped)
     std::fprintf(stderr, "train: stopped at step %lld (%s); continue with --resume\n",
                  static_cast<long long>(st.step), g_stop ? "signal" : "time limit");
-  std::fprintf(stderr, "train: wrote %s/{%s,%s,%s,losses.csv}\n", o.out_dir.c_str(), kModelFile,
-               kCheckpointFile, kOptimizerFile);
+  std::fprintf(stderr,
+               "train: wrote %s/{%s,%s,%s,losses.csv,tasks.json,skills.json}; deploy with "
+               "smodp convert %s/%s --tasks %s/tasks.json --skills %s/skills.json -o M.smodp\n",
+               o.out_dir.c_str(), kModelFile, kCheckpointFile, kOptimizerFile, o.out_dir.c_str(),
+               kModelFile, o.out_dir.c_str(), o.out_dir.c_str());
   return sum;
 }
 
