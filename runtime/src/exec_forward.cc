@@ -47,6 +47,14 @@ int visible_columns(models::AttentionMode m, int r, int t_ctx, int t_all) {
   return t_all;
 }
 
+// Bytes a Linear reads: its weight (int8 rows with their scales, or float32) and its bias.
+uint64_t linear_bytes(const TensorRef* w, int index) {
+  const TensorRef& t = w[index];
+  uint64_t n = t.data_bytes + w[index + 1].data_bytes;
+  if (t.type == TensorType::kI8) n += static_cast<uint64_t>(t.shape[0]) * sizeof(float);
+  return n;
+}
+
 }  // namespace
 
 void Exec::skill_predictor() {
@@ -86,6 +94,7 @@ void Exec::step_embedding(int step) {
 void Exec::route_chunk(const float* row, int step) {
   const int E = c.n_experts, K = c.top_k, RH = c.router_hidden, D = c.d_model;
   for (int l = 0; l < c.n_layers; ++l) {
+    const uint64_t t0 = prof ? Profiler::now() : 0;
     const int base = ix.layer(l);
     float* logits = b.out_logits + l * E;
     linear(base + 12, row, 1, D, b.router_hidden, RH);
@@ -96,6 +105,7 @@ void Exec::route_chunk(const float* row, int step) {
     if (opts.trace && opts.trace->on_routing)
       opts.trace->on_routing(opts.trace->user, step, l, logits, E, b.out_experts + l * K,
                              b.out_gates + l * K, K);
+    if (prof) lap(prof, ProfOp::kRouter, step, l, 1, t0);
   }
 }
 
@@ -106,6 +116,7 @@ void Exec::layer(int l, int r0, int r1) {
   float* h = b.h + off;
   float* x = b.x + off;
   float* y = b.y + off;
+  uint64_t t = prof ? Profiler::now() : 0;
 
   // Attention: Y = LN1(H + 1 c^T), X = H + Wo MHA(Y) + bo.
   for (int r = 0; r < n; ++r)
@@ -121,15 +132,18 @@ void Exec::layer(int l, int r0, int r1) {
                c.n_heads, b.scores, b.attn + static_cast<long>(r) * D);
   std::memcpy(x, h, sizeof(float) * n * D);
   linear(base + 8, b.attn + off, n, D, x, D, true);
+  if (prof) t = lap(prof, ProfOp::kAttention, step, l, n, t);
 
   // MoE: H = X + sum_e G_e Expert_e(LN2(X)).
   layer_norm(x, n, D, f32(base + 10), f32(base + 11), y);
   std::memcpy(h, x, sizeof(float) * n * D);
+  if (prof) t = lap(prof, ProfOp::kMoeNorm, step, l, n, t);
   if (!c.has_moe()) {
     const int F = c.dense_hidden();
     linear(base + 12, y, n, D, b.expert_hidden, F);
     gelu_inplace(b.expert_hidden, n * F);
     linear(base + 14, b.expert_hidden, n, F, h, D, true);
+    if (prof) lap(prof, ProfOp::kDenseFfn, step, l, n, t);
     return;
   }
   const int E = c.n_experts, Kk = c.top_k, F = c.expert_hidden, RH = c.router_hidden;
@@ -163,6 +177,7 @@ void Exec::layer(int l, int r0, int r1) {
     for (int j = 0; j < Kk; ++j) gi[chunk_experts[j]] = chunk_gates[j];
     assign(i, chunk_experts);
   }
+  if (prof) t = lap(prof, ProfOp::kRouter, step, l, nctx, t);
 
   for (int e = 0; e < E; ++e) {
     const bool dense = opts.dense_experts;
@@ -182,6 +197,16 @@ void Exec::layer(int l, int r0, int r1) {
       float* hr = h + static_cast<long>(row) * D;
       const float* o = b.expert_out + static_cast<long>(i) * D;
       for (int d = 0; d < D; ++d) hr[d] += g * o[d];
+    }
+    if (prof) {
+      // Rows below nctx are context tokens (their indices are relative to r0).
+      uint32_t ctx_routed = 0;
+      for (int i = 0; i < count[e]; ++i) ctx_routed += rows[i] < nctx;
+      const uint64_t t1 = Profiler::now();
+      prof->record_expert(step, l, e, ctx_routed, static_cast<uint32_t>(count[e]) - ctx_routed,
+                          static_cast<uint32_t>(m), linear_bytes(w, fc1) + linear_bytes(w, fc1 + 2),
+                          t, t1);
+      t = t1;
     }
   }
 }

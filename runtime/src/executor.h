@@ -9,6 +9,7 @@
 #include "smodp/runtime/memory_plan.h"
 #include "smodp/runtime/model.h"
 #include "smodp/runtime/policy.h"
+#include "smodp/runtime/profiler.h"
 
 namespace smodp::runtime::exec {
 
@@ -67,6 +68,8 @@ struct Exec {
   KernelPath path;
   const PolicyOptions& opts;
   Buffers& b;
+  Profiler* prof = nullptr;  // opts.profiler; every hook tests it before reading the clock
+  int step = -1;             // the denoising step being run, -1 for the once-per-chunk part
 
   const float* f32(int index) const { return w[index].f32(); }
 
@@ -86,6 +89,13 @@ struct Exec {
   void layer(int l, int r0, int r1);  // rows [r0, r1) through layer l
   void head();                        // eps_hat into b.diff_eps
 };
+
+// Records op `o` from t0 to now and returns now: consecutive laps tile the chunk's time.
+inline uint64_t lap(Profiler* p, ProfOp o, int step, int layer, uint32_t rows, uint64_t t0) {
+  const uint64_t t1 = Profiler::now();
+  p->record(o, step, layer, -1, rows, t0, t1);
+  return t1;
+}
 
 // Small ops (exec_ops.cc).
 void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta, float* y);

@@ -138,6 +138,14 @@ Status Policy::init(const PolicyWeights& w, void* arena, size_t arena_bytes,
   if (w.task_count < 0 || w.skill_count < 0 || (w.task_count > 0 && !view_ && !w.tasks) ||
       (w.skill_count > 0 && !view_ && !w.skills))
     return Status::Error(ErrorCode::kInvalidArgument, "task or skill table missing");
+  if (o.profiler) {
+    // Its buffers are sized for one config's layers, experts and steps.
+    const models::ModelConfig& pc = o.profiler->config();
+    if (!o.profiler->ready() || pc.n_layers != c.n_layers || pc.n_experts != c.n_experts ||
+        pc.infer_steps != c.infer_steps || pc.routing != c.routing)
+      return Status::Error(ErrorCode::kInvalidArgument,
+                           "the profiler is not initialised for this model's config");
+  }
 
   uint8_t* a = static_cast<uint8_t*>(arena);
   exec::Buffers b;
@@ -216,15 +224,22 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   b.bind(plan_, arena_);
   const exec::TensorIndex ix(c);
   exec::Exec e{c, ix, refs_, path_, opts_, b};
+  Profiler* prof = opts_.profiler;
+  e.prof = prof;
+  uint64_t t_chunk = 0, t = 0;
+  if (prof) t_chunk = t = Profiler::now();
   const TraceSink* tr = opts_.trace;
   const int D = c.d_model, Tc = c.context_tokens(), T = c.total_tokens();
   const int H = c.horizon, A = c.action_dim;
 
   // Once per chunk: context tokens, the skill, the chunk's routing, the context rows.
   e.encode_images(obs);
+  if (prof) t = exec::lap(prof, ProfOp::kVision, -1, -1, 0, t);
   e.context_tokens(obs.proprio, g);
+  if (prof) t = exec::lap(prof, ProfOp::kContext, -1, -1, 0, t);
   e.skill_predictor();
   if (tr && tr->on_skill) tr->on_skill(tr->user, e.z_hat(), c.text_dim);
+  if (prof) t = exec::lap(prof, ProfOp::kSkill, -1, -1, 0, t);
   if (c.routing == models::RoutingMode::kSkill) e.route_chunk(b.cond + D, -1);
   const bool cached = c.attention != models::AttentionMode::kFull;
   if (cached) {
@@ -233,26 +248,41 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   }
 
   // The DDIM loop over the action rows (all rows with full attention).
+  if (prof) t = Profiler::now();
   models::initial_noise(seed, b.diff_x, H * A);
   if (tr && tr->on_noise) tr->on_noise(tr->user, b.diff_x, H, A);
+  if (prof) exec::lap(prof, ProfOp::kSampler, -1, -1, 0, t);
   const int ratio = c.train_steps / c.infer_steps;
   const float* pos = e.f32(ix.act_pos);
   const float* tau = b.temb + 2 * D;
   for (int i = 0; i < c.infer_steps; ++i) {
-    const int t = b.steps[i];
-    e.step_embedding(t);
+    const int ts = b.steps[i];
+    e.step = i;
+    uint64_t t_step = 0;
+    if (prof) t_step = t = Profiler::now();
+    e.step_embedding(ts);
+    if (prof) t = exec::lap(prof, ProfOp::kStepEmbed, i, -1, 0, t);
     if (c.routing == models::RoutingMode::kNoise) e.route_chunk(tau, i);
+    if (prof) t = Profiler::now();
     float* act = b.h + static_cast<long>(Tc) * D;
     e.linear(ix.act_in, b.diff_x, H, A, act, D);
     for (int r = 0; r < H; ++r)
       for (int d = 0; d < D; ++d) act[r * D + d] = act[r * D + d] + pos[r * D + d] + tau[d];
     if (!cached) std::memcpy(b.h, b.ctx, sizeof(float) * Tc * D);
+    if (prof) exec::lap(prof, ProfOp::kActionIn, i, -1, static_cast<uint32_t>(H), t);
     for (int l = 0; l < c.n_layers; ++l) e.layer(l, cached ? Tc : 0, T);
+    if (prof) t = Profiler::now();
     e.head();
-    const double ab_prev = t - ratio >= 0 ? b.abar[t - ratio] : 1.0;
-    models::ddim_step(b.abar[t], ab_prev, b.diff_eps, b.diff_x, H * A);
-    if (tr && tr->on_step) tr->on_step(tr->user, i, t, b.diff_eps, b.diff_x, H, A);
+    if (prof) t = exec::lap(prof, ProfOp::kHead, i, -1, static_cast<uint32_t>(H), t);
+    const double ab_prev = ts - ratio >= 0 ? b.abar[ts - ratio] : 1.0;
+    models::ddim_step(b.abar[ts], ab_prev, b.diff_eps, b.diff_x, H * A);
+    if (tr && tr->on_step) tr->on_step(tr->user, i, ts, b.diff_eps, b.diff_x, H, A);
+    if (prof) {
+      t = exec::lap(prof, ProfOp::kSampler, i, -1, 0, t);
+      prof->record(ProfOp::kStep, i, -1, -1, 0, t_step, t);
+    }
   }
+  if (prof) t = Profiler::now();
 
   const float* lo = e.f32(exec::TensorIndex::kActionMin);
   const float* hi = e.f32(exec::TensorIndex::kActionMax);
@@ -293,6 +323,10 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   res.n_layers = c.n_layers;
   *out = res;
   ++chunks_;
+  if (prof) {
+    exec::lap(prof, ProfOp::kOutput, -1, -1, 0, t);
+    prof->end_chunk(t_chunk);
+  }
   return Status::Ok();
 }
 

@@ -14,8 +14,8 @@
 
 namespace smodp::runtime {
 
-// Per-op and per-(layer, expert) profiling. Left null: no profiler is wired in yet, and a
-// null pointer costs nothing on the hot path.
+// Per-op and per-(layer, expert) profiling (profiler.h). Left null, a hook costs one pointer
+// test and reads no clock.
 struct Profiler;
 
 struct PolicyOptions {
