@@ -112,7 +112,8 @@ TEST(Loader, OtherConfigsAndDtypeMixesLoad) {
   EXPECT_TRUE(load(build_test_model(cfg, o)).ok());
   cfg.routing = models::RoutingMode::kDense;
   ModelView v;
-  const Status s = load(build_test_model(cfg), &v);
+  const auto dense = build_test_model(cfg);  // the view points into these bytes
+  const Status s = load(dense, &v);
   ASSERT_TRUE(s.ok()) << s.message;
   EXPECT_GE(v.find_tensor("layers.0.ffn.fc1.weight"), 0);
   EXPECT_EQ(v.find_tensor("layers.0.experts.0.fc1.weight"), -1);
