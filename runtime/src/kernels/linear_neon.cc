@@ -13,8 +13,13 @@ namespace smodp::runtime::kernels {
 
 namespace {
 
-constexpr int kRowBlock = 4;
+constexpr int kRowBlock = 4;  // float32 tiles
 constexpr int kOutBlock = 4;
+constexpr int kOutTile = 4;  // int8 tiles: 4 weight rows x up to 5 token rows, 20 accumulators
+constexpr int kRowTile = 5;
+
+// Loops over registers must be unrolled before GCC decides where arrays of vectors live.
+#define SMODP_UNROLL _Pragma("GCC unroll 16")
 
 struct ArgsI8 {
   const int8_t* qa;
@@ -30,28 +35,60 @@ struct ArgsI8 {
   bool accumulate;
 };
 
+// The float epilogue of 4 consecutive outputs of one token row: store_i8_result's operations
+// in its order, four lanes at a time.
+inline void store4(const ArgsI8& a, int r, int o0, int32x4_t acc) {
+  const float32x4_t scale = vmulq_f32(vdupq_n_f32(a.sa[r]), vld1q_f32(a.sw + o0));
+  float32x4_t v = vmulq_f32(vcvtq_f32_s32(acc), scale);
+  if (a.bias) v = vaddq_f32(v, vld1q_f32(a.bias + o0));
+  float* yr = a.y + static_cast<long>(r) * a.y_stride + o0;
+  if (a.accumulate) v = vaddq_f32(vld1q_f32(yr), v);
+  vst1q_f32(yr, v);
+}
+
+// Weight rows [o0, o0 + OB) x token rows [r0, r0 + RB); pf, if not null, is the next tile's
+// first weight row, prefetched a cache line per row per 64 bytes of k.
 template <int RB, int OB>
-SMODP_DOTPROD void block_i8(const ArgsI8& a, int r0, int o0) {
+SMODP_DOTPROD void tile_i8(const ArgsI8& a, int r0, int o0, const int8_t* pf) {
   int32x4_t acc[RB][OB];
-  for (int r = 0; r < RB; ++r)
-    for (int j = 0; j < OB; ++j) acc[r][j] = vdupq_n_s32(0);
+  SMODP_UNROLL for (int r = 0; r < RB; ++r) SMODP_UNROLL for (int j = 0; j < OB; ++j) acc[r][j] =
+      vdupq_n_s32(0);
   const int8_t* ar = a.qa + static_cast<long>(r0) * a.qa_stride;
   const int8_t* wr = a.w + static_cast<long>(o0) * a.w_stride;
-  for (int k = 0; k < a.k; k += 16) {
-    int8x16_t wv[OB];
-    for (int j = 0; j < OB; ++j) wv[j] = vld1q_s8(wr + static_cast<long>(j) * a.w_stride + k);
-    for (int r = 0; r < RB; ++r) {
-      const int8x16_t av = vld1q_s8(ar + static_cast<long>(r) * a.qa_stride + k);
-      for (int j = 0; j < OB; ++j) acc[r][j] = vdotq_s32(acc[r][j], av, wv[j]);
+  for (int k = 0; k < a.k; k += 64) {
+    if (pf)
+      SMODP_UNROLL for (int j = 0; j < OB; ++j)
+          __builtin_prefetch(pf + static_cast<long>(j) * a.w_stride + k);
+    SMODP_UNROLL for (int kk = k; kk < k + 64; kk += 16) {
+      int8x16_t wv[OB];
+      SMODP_UNROLL for (int j = 0; j < OB; ++j) wv[j] =
+          vld1q_s8(wr + static_cast<long>(j) * a.w_stride + kk);
+      SMODP_UNROLL for (int r = 0; r < RB; ++r) {
+        const int8x16_t av = vld1q_s8(ar + static_cast<long>(r) * a.qa_stride + kk);
+        SMODP_UNROLL for (int j = 0; j < OB; ++j) acc[r][j] = vdotq_s32(acc[r][j], av, wv[j]);
+      }
     }
   }
-  for (int r = 0; r < RB; ++r) {
-    float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
-    for (int j = 0; j < OB; ++j)
-      store_i8_result(vaddvq_s32(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j,
-                      yr + o0 + j, a.accumulate);
+  SMODP_UNROLL for (int r = 0; r < RB; ++r) {
+    if constexpr (OB == kOutTile) {
+      // Pairwise adds turn the four accumulators into the row's four sums.
+      const int32x4_t s =
+          vpaddq_s32(vpaddq_s32(acc[r][0], acc[r][1]), vpaddq_s32(acc[r][2], acc[r][3]));
+      store4(a, r0 + r, o0, s);
+    } else {
+      float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
+      SMODP_UNROLL for (int j = 0; j < OB; ++j)
+          store_i8_result(vaddvq_s32(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j,
+                          yr + o0 + j, a.accumulate);
+    }
   }
 }
+
+using TileI8 = void (*)(const ArgsI8&, int, int, const int8_t*);
+
+template <int OB>
+constexpr TileI8 kTilesI8[kRowTile] = {tile_i8<1, OB>, tile_i8<2, OB>, tile_i8<3, OB>,
+                                       tile_i8<4, OB>, tile_i8<5, OB>};
 
 struct ArgsF32 {
   const float* x;
@@ -101,7 +138,6 @@ void block_f32(const ArgsF32& a, int r0, int o0) {
   }
 }
 
-using BlockI8 = void (*)(const ArgsI8&, int, int);
 using BlockF32 = void (*)(const ArgsF32&, int, int);
 
 template <typename Fn, typename Args>
@@ -121,15 +157,25 @@ void for_each_block(const Fn (&table)[kRowBlock][kOutBlock], const Args& a, int 
 void linear_i8_neondot(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
                        const float* sw, int w_stride, int in, int out, const float* bias, float* y,
                        int y_stride, bool accumulate) {
-  static_assert(kRowBlock == 4 && kOutBlock == 4, "dispatch tables below assume 4x4 blocks");
-  static constexpr BlockI8 kBlocks[kRowBlock][kOutBlock] = {
-      {block_i8<1, 1>, block_i8<1, 2>, block_i8<1, 3>, block_i8<1, 4>},
-      {block_i8<2, 1>, block_i8<2, 2>, block_i8<2, 3>, block_i8<2, 4>},
-      {block_i8<3, 1>, block_i8<3, 2>, block_i8<3, 3>, block_i8<3, 4>},
-      {block_i8<4, 1>, block_i8<4, 2>, block_i8<4, 3>, block_i8<4, 4>}};
+  static constexpr const TileI8* kByOut[kOutTile] = {kTilesI8<1>, kTilesI8<2>, kTilesI8<3>,
+                                                     kTilesI8<4>};
   const ArgsI8 a{qa,   sa, qa_stride, w,         sw, w_stride, (in + 63) & ~63,
                  bias, y,  y_stride,  accumulate};
-  for_each_block(kBlocks, a, rows, out);
+  // Token rows in nearly equal groups of at most kRowTile (10 -> 5 + 5), weight tiles outside:
+  // each weight row is read from memory once and reused from L1 by the other groups.
+  const int groups = (rows + kRowTile - 1) / kRowTile;
+  const int base = rows / groups, extra = rows % groups;
+  for (int o0 = 0; o0 < out; o0 += kOutTile) {
+    const int ob = out - o0 < kOutTile ? out - o0 : kOutTile;
+    const int next = o0 + kOutTile;
+    const int8_t* pf = next + kOutTile <= out ? w + static_cast<long>(next) * w_stride : nullptr;
+    int r0 = 0;
+    for (int g = 0; g < groups; ++g) {
+      const int rb = base + (g < extra ? 1 : 0);
+      kByOut[ob - 1][rb - 1](a, r0, o0, g == 0 ? pf : nullptr);
+      r0 += rb;
+    }
+  }
 }
 
 void linear_f32_neon(const float* x, int rows, int x_stride, const float* w, int in, int out,
