@@ -72,6 +72,11 @@ struct TensorCheck {
       return Status::Error(ErrorCode::kCorruptModel, "tensor %u is '%.64s', the config needs '%s'",
                            index, name, spec.name);
     const auto* shape = t->shape();
+    // The verifier only checks a vector's length prefix for 4-byte alignment; int64 elements
+    // must be 8-byte aligned to be read in place on every target.
+    if (shape && offset_in_file(base, shape->data()) % 8 != 0)
+      return Status::Error(ErrorCode::kCorruptModel, "tensor '%s': shape vector is misaligned",
+                           spec.name);
     bool same = shape && shape->size() == static_cast<uint32_t>(spec.rank);
     for (int i = 0; same && i < spec.rank; ++i) same = shape->Get(i) == spec.shape[i];
     if (!same) {

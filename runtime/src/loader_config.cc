@@ -55,6 +55,29 @@ Status read_config(const fb::Config* in, models::ModelConfig* out) {
   c.keep_ratio = in->keep_ratio();
   c.intra_layers_mask = in->intra_layers_mask();
 
+  // validate() checks relations, not magnitudes; a damaged file can hold sizes whose int
+  // products (tokens, dense width) overflow in the tensor list. Bound them first.
+  constexpr int64_t kMaxDim = int64_t{1} << 24;
+  const int64_t dims[] = {c.d_model,      c.n_layers,        c.n_heads,       c.n_experts,
+                          c.top_k,        c.expert_hidden,   c.router_hidden, c.horizon,
+                          c.action_dim,   c.proprio_dim,     c.n_views,       c.n_frames,
+                          c.image_size,   c.tokens_per_view, c.gn_groups,     c.text_dim,
+                          c.skill_hidden, c.train_steps,     c.infer_steps,   c.n_exec};
+  for (int64_t d : dims)
+    if (d > kMaxDim)
+      return Status::Error(ErrorCode::kCorruptModel, "config: a size is %lld, above the limit %lld",
+                           static_cast<long long>(d), static_cast<long long>(kMaxDim));
+  for (int i = 0; i < c.cnn_stages; ++i)
+    if (c.cnn_channels[i] > kMaxDim)
+      return Status::Error(ErrorCode::kCorruptModel, "config: cnn_channels[%d] is %d", i,
+                           c.cnn_channels[i]);
+  const int64_t tokens = int64_t{c.n_views} * c.n_frames * c.tokens_per_view + 2 + c.horizon;
+  const int64_t dense = int64_t{c.top_k} * c.expert_hidden;
+  if (tokens > kMaxDim || dense > kMaxDim)
+    return Status::Error(ErrorCode::kCorruptModel,
+                         "config: %lld tokens and dense width %lld, above the limit %lld",
+                         static_cast<long long>(tokens), static_cast<long long>(dense),
+                         static_cast<long long>(kMaxDim));
   char err[200];
   if (!models::validate(c, err, sizeof(err)))
     return Status::Error(ErrorCode::kCorruptModel, "stored config is invalid: %s", err);
