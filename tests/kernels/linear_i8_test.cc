@@ -82,6 +82,33 @@ TEST_P(LinearI8Path, BitIdenticalToScalar) {
   }
 }
 
+TEST_P(LinearI8Path, EveryRowCountAndOutputTailMatchesScalar) {
+  // The SIMD paths tile weight rows in fours and split token rows into balanced groups, and
+  // keep per-row terms for a bounded number of rows at a time: cover every row count a tile
+  // split can produce, every output remainder, and row counts beyond one group of rows.
+  const KernelPath path = GetParam();
+  if (!kernel_path_supported(path)) GTEST_SKIP();
+  std::mt19937 rng(19);
+  std::vector<Shape> shapes;
+  for (int rows = 1; rows <= 40; ++rows)
+    for (int out : {1, 2, 3, 4, 5, 6, 7, 8, 9, 12, 13, 17})
+      shapes.push_back({rows, 64 + 37 * (rows % 2), out});
+  for (int rows : {95, 96, 97, 130, 193}) shapes.push_back({rows, 192, 11});
+  int n = 0;
+  for (const Shape& s : shapes) {
+    Problem p(s, &rng, (n++ % 3 == 0) * 64);
+    for (int variant = 0; variant < 3; ++variant) {
+      const bool with_bias = variant != 1, accumulate = variant == 2;
+      std::vector<float> want = p.run(KernelPath::kScalar, with_bias, accumulate, -0.5f);
+      std::vector<float> got = p.run(path, with_bias, accumulate, -0.5f);
+      ASSERT_TRUE(testing::bitwise_equal(want, got))
+          << to_string(path) << " rows " << s.rows << " in " << s.in << " out " << s.out
+          << " variant " << variant << " first difference at "
+          << testing::first_difference(want, got);
+    }
+  }
+}
+
 TEST_P(LinearI8Path, ExtremeProductsDoNotSaturate) {
   // Every product at +-127*127, and sums that exceed 2^24 so float rounding of the epilogue
   // matters too: the int16 pairs of the AVX2 sign trick are closest to overflow here.

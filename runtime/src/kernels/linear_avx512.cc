@@ -22,9 +22,9 @@
 #endif
 
 #define SMODP_VNNI __attribute__((target("avx2,avx512f,avx512bw,avx512vnni")))
-// Loops over registers must be unrolled before GCC decides where arrays of vectors live, or
-// the accumulators end up on the stack.
-#define SMODP_UNROLL _Pragma("GCC unroll 16")
+
+// The loops over registers carry `#pragma GCC unroll`: unless they are unrolled before GCC
+// scalarises the arrays of vectors, the accumulators live on the stack.
 
 namespace smodp::runtime::kernels {
 
@@ -47,10 +47,14 @@ SMODP_VNNI inline void dpbusd(__m512i& acc, __m512i u, __m512i s) {
 // Lane i of the result is the sum of the 16 lanes of v[i].
 SMODP_VNNI inline __m512i reduce16(const __m512i* v) {
   __m512i t[8], u[4];
-  SMODP_UNROLL for (int i = 0; i < 8; ++i) t[i] = _mm512_add_epi32(
-      _mm512_unpacklo_epi32(v[2 * i], v[2 * i + 1]), _mm512_unpackhi_epi32(v[2 * i], v[2 * i + 1]));
-  SMODP_UNROLL for (int i = 0; i < 4; ++i) u[i] = _mm512_add_epi32(
-      _mm512_unpacklo_epi64(t[2 * i], t[2 * i + 1]), _mm512_unpackhi_epi64(t[2 * i], t[2 * i + 1]));
+#pragma GCC unroll 16
+  for (int i = 0; i < 8; ++i)
+    t[i] = _mm512_add_epi32(_mm512_unpacklo_epi32(v[2 * i], v[2 * i + 1]),
+                            _mm512_unpackhi_epi32(v[2 * i], v[2 * i + 1]));
+#pragma GCC unroll 16
+  for (int i = 0; i < 4; ++i)
+    u[i] = _mm512_add_epi32(_mm512_unpacklo_epi64(t[2 * i], t[2 * i + 1]),
+                            _mm512_unpackhi_epi64(t[2 * i], t[2 * i + 1]));
   // u[i] holds, per 128-bit block, the block sums of v[4i..4i+3]; add the four blocks.
   const __m512i s01 = _mm512_add_epi32(_mm512_shuffle_i32x4(u[0], u[1], 0x88),
                                        _mm512_shuffle_i32x4(u[0], u[1], 0xdd));
@@ -117,40 +121,54 @@ template <int RB, int OB>
 SMODP_VNNI void tile(const Args& a, int r0, int o0, const int32_t* neg, const int8_t* pf) {
   const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
   __m512i acc[RB][OB];
-  SMODP_UNROLL for (int r = 0; r < RB; ++r) {
+#pragma GCC unroll 16
+  for (int r = 0; r < RB; ++r) {
     // The offset term rides in lane 0, so the reduction yields the exact dot product.
     const __m512i init = _mm512_castsi128_si512(_mm_cvtsi32_si128(neg[r]));
-    SMODP_UNROLL for (int j = 0; j < OB; ++j) acc[r][j] = init;
+#pragma GCC unroll 16
+    for (int j = 0; j < OB; ++j) acc[r][j] = init;
   }
   const int8_t* ar = a.qa + static_cast<long>(r0) * a.qa_stride;
   const int8_t* wr = a.w + static_cast<long>(o0) * a.w_stride;
   for (int k = 0; k < a.k; k += 64) {
     __m512i wv[OB];
-    SMODP_UNROLL for (int j = 0; j < OB; ++j) wv[j] =
-        _mm512_xor_si512(_mm512_loadu_si512(wr + static_cast<long>(j) * a.w_stride + k), flip);
-    if (pf)
-      SMODP_UNROLL for (int j = 0; j < OB; ++j) _mm_prefetch(
-          reinterpret_cast<const char*>(pf + static_cast<long>(j) * a.w_stride + k), _MM_HINT_T0);
-    SMODP_UNROLL for (int r = 0; r < RB; ++r) {
+#pragma GCC unroll 16
+    for (int j = 0; j < OB; ++j)
+      wv[j] =
+          _mm512_xor_si512(_mm512_loadu_si512(wr + static_cast<long>(j) * a.w_stride + k), flip);
+    if (pf) {
+#pragma GCC unroll 16
+      for (int j = 0; j < OB; ++j)
+        _mm_prefetch(reinterpret_cast<const char*>(pf + static_cast<long>(j) * a.w_stride + k),
+                     _MM_HINT_T0);
+    }
+#pragma GCC unroll 16
+    for (int r = 0; r < RB; ++r) {
       const __m512i av = _mm512_loadu_si512(ar + static_cast<long>(r) * a.qa_stride + k);
-      SMODP_UNROLL for (int j = 0; j < OB; ++j) dpbusd(acc[r][j], wv[j], av);
+#pragma GCC unroll 16
+      for (int j = 0; j < OB; ++j) dpbusd(acc[r][j], wv[j], av);
     }
   }
   if constexpr (OB == kOutTile) {
     int r = 0;
-    SMODP_UNROLL for (; r + 4 <= RB; r += 4) {
+#pragma GCC unroll 16
+    for (; r + 4 <= RB; r += 4) {
       alignas(64) int32_t s[16];
       _mm512_store_si512(s, reduce16(&acc[r][0]));
-      SMODP_UNROLL for (int i = 0; i < 4; ++i)
-          store4(a, r0 + r + i, o0, _mm_load_si128(reinterpret_cast<const __m128i*>(s + 4 * i)));
+#pragma GCC unroll 16
+      for (int i = 0; i < 4; ++i)
+        store4(a, r0 + r + i, o0, _mm_load_si128(reinterpret_cast<const __m128i*>(s + 4 * i)));
     }
-    SMODP_UNROLL for (; r < RB; ++r) store4(a, r0 + r, o0, reduce4(acc[r]));
+#pragma GCC unroll 16
+    for (; r < RB; ++r) store4(a, r0 + r, o0, reduce4(acc[r]));
   } else {
-    SMODP_UNROLL for (int r = 0; r < RB; ++r) {
+#pragma GCC unroll 16
+    for (int r = 0; r < RB; ++r) {
       float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
-      SMODP_UNROLL for (int j = 0; j < OB; ++j)
-          store_i8_result(reduce1(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j,
-                          yr + o0 + j, a.accumulate);
+#pragma GCC unroll 16
+      for (int j = 0; j < OB; ++j)
+        store_i8_result(reduce1(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j, yr + o0 + j,
+                        a.accumulate);
     }
   }
 }

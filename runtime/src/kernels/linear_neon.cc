@@ -17,9 +17,8 @@ constexpr int kRowBlock = 4;  // float32 tiles
 constexpr int kOutBlock = 4;
 constexpr int kOutTile = 4;  // int8 tiles: 4 weight rows x up to 5 token rows, 20 accumulators
 constexpr int kRowTile = 5;
-
-// Loops over registers must be unrolled before GCC decides where arrays of vectors live.
-#define SMODP_UNROLL _Pragma("GCC unroll 16")
+// The loops over registers carry `#pragma GCC unroll` so the accumulator arrays stay in
+// registers.
 
 struct ArgsI8 {
   const int8_t* qa;
@@ -51,25 +50,32 @@ inline void store4(const ArgsI8& a, int r, int o0, int32x4_t acc) {
 template <int RB, int OB>
 SMODP_DOTPROD void tile_i8(const ArgsI8& a, int r0, int o0, const int8_t* pf) {
   int32x4_t acc[RB][OB];
-  SMODP_UNROLL for (int r = 0; r < RB; ++r) SMODP_UNROLL for (int j = 0; j < OB; ++j) acc[r][j] =
-      vdupq_n_s32(0);
+#pragma GCC unroll 16
+  for (int r = 0; r < RB; ++r)
+#pragma GCC unroll 16
+    for (int j = 0; j < OB; ++j) acc[r][j] = vdupq_n_s32(0);
   const int8_t* ar = a.qa + static_cast<long>(r0) * a.qa_stride;
   const int8_t* wr = a.w + static_cast<long>(o0) * a.w_stride;
   for (int k = 0; k < a.k; k += 64) {
-    if (pf)
-      SMODP_UNROLL for (int j = 0; j < OB; ++j)
-          __builtin_prefetch(pf + static_cast<long>(j) * a.w_stride + k);
-    SMODP_UNROLL for (int kk = k; kk < k + 64; kk += 16) {
+    if (pf) {
+#pragma GCC unroll 16
+      for (int j = 0; j < OB; ++j) __builtin_prefetch(pf + static_cast<long>(j) * a.w_stride + k);
+    }
+#pragma GCC unroll 16
+    for (int kk = k; kk < k + 64; kk += 16) {
       int8x16_t wv[OB];
-      SMODP_UNROLL for (int j = 0; j < OB; ++j) wv[j] =
-          vld1q_s8(wr + static_cast<long>(j) * a.w_stride + kk);
-      SMODP_UNROLL for (int r = 0; r < RB; ++r) {
+#pragma GCC unroll 16
+      for (int j = 0; j < OB; ++j) wv[j] = vld1q_s8(wr + static_cast<long>(j) * a.w_stride + kk);
+#pragma GCC unroll 16
+      for (int r = 0; r < RB; ++r) {
         const int8x16_t av = vld1q_s8(ar + static_cast<long>(r) * a.qa_stride + kk);
-        SMODP_UNROLL for (int j = 0; j < OB; ++j) acc[r][j] = vdotq_s32(acc[r][j], av, wv[j]);
+#pragma GCC unroll 16
+        for (int j = 0; j < OB; ++j) acc[r][j] = vdotq_s32(acc[r][j], av, wv[j]);
       }
     }
   }
-  SMODP_UNROLL for (int r = 0; r < RB; ++r) {
+#pragma GCC unroll 16
+  for (int r = 0; r < RB; ++r) {
     if constexpr (OB == kOutTile) {
       // Pairwise adds turn the four accumulators into the row's four sums.
       const int32x4_t s =
@@ -77,9 +83,10 @@ SMODP_DOTPROD void tile_i8(const ArgsI8& a, int r0, int o0, const int8_t* pf) {
       store4(a, r0 + r, o0, s);
     } else {
       float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
-      SMODP_UNROLL for (int j = 0; j < OB; ++j)
-          store_i8_result(vaddvq_s32(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j,
-                          yr + o0 + j, a.accumulate);
+#pragma GCC unroll 16
+      for (int j = 0; j < OB; ++j)
+        store_i8_result(vaddvq_s32(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j,
+                        yr + o0 + j, a.accumulate);
     }
   }
 }
