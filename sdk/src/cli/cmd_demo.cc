@@ -31,12 +31,14 @@ using Clock = std::chrono::steady_clock;
 
 struct DemoOptions {
   std::string out = "out/demo";
-  std::string config = "edge";
+  // tiny trains fast enough on two cores to finish the demo in well under 30 minutes;
+  // --config edge is the deployment model (give it more time with --train-minutes).
+  std::string config = "tiny";
   int demos = 20;
   int heldout_demos = 2;
   int image_size = 64;
-  int64_t steps = 4000;
-  double train_minutes = 12.0;
+  int64_t steps = 6000;
+  double train_minutes = 15.0;
   int batch = 32;
   int episodes = 5;
   std::vector<int> tasks;
@@ -91,12 +93,14 @@ double skill_accuracy(const std::string& model, const std::string& data_dir,
   return total ? static_cast<double>(correct) / total : 0.0;
 }
 
+// The task and skill tables come from the training run, so the model carries the same
+// embeddings it was trained with.
 void convert_to(const models::Checkpoint& ck, const std::string& ckpt_path,
-                converter::Quantize q, const std::string& data_dir, const std::string& out) {
+                converter::Quantize q, const std::string& run_dir, const std::string& out) {
   converter::ConvertOptions co;
   co.quantize = q;
-  co.tasks = converter::load_tasks_file(data_dir + "/tasks.json", ck.config.text_dim);
-  co.skills = converter::load_skills_file(data_dir + "/skills.json", ck.config.text_dim);
+  co.tasks = converter::load_tasks_file(run_dir + "/tasks.json", ck.config.text_dim);
+  co.skills = converter::load_skills_file(run_dir + "/skills.json", ck.config.text_dim);
   co.source_name = std::filesystem::path(ckpt_path).filename().string();
   const auto r = converter::convert(ck, co);
   models::write_file_atomic(out, r.data(), r.size());
@@ -176,8 +180,8 @@ int demo(const DemoOptions& o) {
   const std::string ckpt = run + "/model.safetensors";
   const auto ck = models::read_checkpoint(ckpt);
   const std::string fp32 = o.out + "/policy_fp32.smodp", int8 = o.out + "/policy_int8.smodp";
-  convert_to(ck, ckpt, converter::Quantize::kNone, data, fp32);
-  convert_to(ck, ckpt, converter::Quantize::kExperts, data, int8);
+  convert_to(ck, ckpt, converter::Quantize::kNone, run, fp32);
+  convert_to(ck, ckpt, converter::Quantize::kExperts, run, int8);
 
   banner(4, n, "closed-loop evaluation, " + std::to_string(o.episodes) + " episodes per task");
   sim::EvalOptions eo;

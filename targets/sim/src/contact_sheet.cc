@@ -81,7 +81,9 @@ void SheetStrip::finish(bool success) {
 void assemble_contact_sheet(const std::string& dir, const std::string& path, int strips) {
   std::vector<cv::Mat> rows;
   for (int i = 0; i < strips; ++i) {
-    cv::Mat m = cv::imread(dir + "/strip_" + std::to_string(i) + ".png");
+    const std::string strip = dir + "/strip_" + std::to_string(i) + ".png";
+    if (!std::filesystem::exists(strip)) continue;  // fewer episodes than strips
+    cv::Mat m = cv::imread(strip);
     if (!m.empty()) rows.push_back(m);
   }
   if (!rows.empty()) {
