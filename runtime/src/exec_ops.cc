@@ -58,6 +58,8 @@ bool Buffers::bind(const MemoryPlan& plan, uint8_t* arena) {
   fmap_b = f("vision.fmap_b");
   fmap_c = f("vision.fmap_c");
   cells = f("vision.cells");
+  conv_pad = f("vision.pad");
+  conv_flat = f("vision.flat");
   ctx = f("ctx.tokens");
   skill_norm = f("skill.norm");
   skill_kv = f("skill.kv");

@@ -2,79 +2,11 @@
 #include <cmath>
 #include <cstring>
 
+#include "exec_conv.h"
 #include "executor.h"
 #include "smodp/models/normalize.h"
 
 namespace smodp::runtime::exec {
-namespace {
-
-// 3x3 convolution, zero padding 1, with bias: in [cin][side][side] -> out [cout][os][os],
-// os = side / stride. Loops are ordered so the innermost runs along contiguous output pixels.
-void conv3x3(const float* in, int cin, int side, const float* w, const float* bias, int cout,
-             int stride, float* out) {
-  const int os = side / stride;
-  const long plane = static_cast<long>(os) * os;
-  for (int co = 0; co < cout; ++co) {
-    float* o = out + co * plane;
-    for (long i = 0; i < plane; ++i) o[i] = bias[co];
-    for (int ci = 0; ci < cin; ++ci) {
-      const float* src = in + static_cast<long>(ci) * side * side;
-      const float* k = w + (static_cast<long>(co) * cin + ci) * 9;
-      for (int ky = 0; ky < 3; ++ky) {
-        for (int kx = 0; kx < 3; ++kx) {
-          const float wv = k[ky * 3 + kx];
-          // Output columns whose input column x*stride + kx - 1 lies inside the image.
-          const int x_lo = kx == 0 ? 1 : 0;
-          int x_hi = (side - kx) / stride + 1;  // first x with x*stride + kx - 1 >= side
-          if (x_hi > os) x_hi = os;
-          for (int oy = 0; oy < os; ++oy) {
-            const int iy = oy * stride + ky - 1;
-            if (iy < 0 || iy >= side) continue;
-            const float* srow = src + static_cast<long>(iy) * side;
-            float* orow = o + static_cast<long>(oy) * os;
-            if (stride == 1) {
-              for (int ox = x_lo; ox < x_hi; ++ox) orow[ox] += wv * srow[ox + kx - 1];
-            } else {
-              for (int ox = x_lo; ox < x_hi; ++ox) orow[ox] += wv * srow[ox * stride + kx - 1];
-            }
-          }
-        }
-      }
-    }
-  }
-}
-
-// GroupNorm over (channels/groups x plane) with per-channel affine, then optionally ReLU.
-void group_norm(float* x, int channels, long plane, int groups, const float* gamma,
-                const float* beta, bool relu) {
-  const int per = channels / groups;
-  for (int g = 0; g < groups; ++g) {
-    float* base = x + static_cast<long>(g) * per * plane;
-    const long n = per * plane;
-    double mean = 0.0;
-    for (long i = 0; i < n; ++i) mean += base[i];
-    mean /= static_cast<double>(n);
-    double var = 0.0;
-    for (long i = 0; i < n; ++i) {
-      const double d = base[i] - mean;
-      var += d * d;
-    }
-    var /= static_cast<double>(n);
-    const float m = static_cast<float>(mean);
-    const float inv = static_cast<float>(1.0 / std::sqrt(var + 1e-5));
-    for (int ch = 0; ch < per; ++ch) {
-      const int c = g * per + ch;
-      float* p = base + ch * plane;
-      const float s = inv * gamma[c], b = beta[c];
-      for (long i = 0; i < plane; ++i) {
-        const float v = (p[i] - m) * s + b;
-        p[i] = relu && v < 0.0f ? 0.0f : v;
-      }
-    }
-  }
-}
-
-}  // namespace
 
 void Exec::encode_images(const Observation& obs) {
   const int S = c.image_size, D = c.d_model, g = c.pool_grid(), G = c.gn_groups;
@@ -94,26 +26,26 @@ void Exec::encode_images(const Observation& obs) {
     float* t = b.fmap_c;
     int side = S / 2;
     int ch = c.cnn_channels[0];
-    conv3x3(b.image, 3, S, f32(TensorIndex::kStem), f32(TensorIndex::kStem + 1), ch, 2, y);
-    group_norm(y, ch, static_cast<long>(side) * side, G, f32(TensorIndex::kStemNorm),
+    conv3x3(path, b.image, 3, S, f32(TensorIndex::kStem), f32(TensorIndex::kStem + 1), ch, 2,
+            b.conv_pad, b.conv_flat, y);
+    group_norm(path, y, ch, static_cast<long>(side) * side, G, f32(TensorIndex::kStemNorm),
                f32(TensorIndex::kStemNorm + 1), true);
     for (int s = 0; s < c.cnn_stages; ++s) {
       const int base = ix.stage(s);
       const long pl = static_cast<long>(side) * side;
-      conv3x3(y, ch, side, f32(base), f32(base + 1), ch, 1, r);
-      group_norm(r, ch, pl, G, f32(base + 2), f32(base + 3), true);
-      conv3x3(r, ch, side, f32(base + 4), f32(base + 5), ch, 1, t);
-      group_norm(t, ch, pl, G, f32(base + 6), f32(base + 7), false);
-      for (long i = 0; i < ch * pl; ++i) {
-        const float v = y[i] + t[i];
-        y[i] = v < 0.0f ? 0.0f : v;
-      }
+      conv3x3(path, y, ch, side, f32(base), f32(base + 1), ch, 1, b.conv_pad, b.conv_flat, r);
+      group_norm(path, r, ch, pl, G, f32(base + 2), f32(base + 3), true);
+      conv3x3(path, r, ch, side, f32(base + 4), f32(base + 5), ch, 1, b.conv_pad, b.conv_flat, t);
+      group_norm(path, t, ch, pl, G, f32(base + 6), f32(base + 7), false);
+      add_relu(path, y, t, ch * pl);
       if (s + 1 < c.cnn_stages) {
         const int next = c.cnn_channels[s + 1];
-        conv3x3(y, ch, side, f32(base + 8), f32(base + 9), next, 2, r);
+        conv3x3(path, y, ch, side, f32(base + 8), f32(base + 9), next, 2, b.conv_pad, b.conv_flat,
+                r);
         side /= 2;
         ch = next;
-        group_norm(r, ch, static_cast<long>(side) * side, G, f32(base + 10), f32(base + 11), true);
+        group_norm(path, r, ch, static_cast<long>(side) * side, G, f32(base + 10), f32(base + 11),
+                   true);
         float* tmp = y;
         y = r;
         r = tmp;

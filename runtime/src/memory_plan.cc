@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <cstring>
 
+#include "exec_conv.h"
 #include "smodp/models/tensors.h"
 
 namespace smodp::runtime {
@@ -79,6 +80,11 @@ Status plan_memory(const models::ModelConfig& c, MemoryPlan* out) {
   p.floats("vision.fmap_b", fmap);
   p.floats("vision.fmap_c", fmap);
   p.floats("vision.cells", static_cast<uint64_t>(c.tokens_per_view) * c.cnn_out_channels());
+  // Convolution scratch: the zero-padded input in the kernel's layout and its flat output.
+  uint64_t conv_pad = 0, conv_flat = 0;
+  exec::conv_scratch_floats(c, &conv_pad, &conv_flat);
+  p.floats("vision.pad", conv_pad);
+  p.floats("vision.flat", conv_flat);
   // Context tokens C and the skill predictor.
   p.floats("ctx.tokens", Tc * D);
   p.floats("skill.norm", Tc * D);

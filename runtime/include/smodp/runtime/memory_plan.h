@@ -10,7 +10,7 @@
 
 namespace smodp::runtime {
 
-inline constexpr uint32_t kPlannerVersion = 1;
+inline constexpr uint32_t kPlannerVersion = 2;
 inline constexpr uint32_t kArenaAlignment = 64;
 inline constexpr int kMaxPlanBuffers = 64;
 
