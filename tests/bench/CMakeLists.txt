@@ -13,3 +13,8 @@ if(TARGET smodp_converter)
   target_link_libraries(bench_policy PRIVATE smodp_converter smodp_runtime benchmark::benchmark)
   target_include_directories(bench_policy PRIVATE ${SMODP_SOURCE_DIR}/runtime/src)
 endif()
+
+if(TARGET smodp_converter)
+  add_executable(bench_profiler bench_profiler.cc)
+  target_link_libraries(bench_profiler PRIVATE smodp_converter smodp_runtime benchmark::benchmark)
+endif()

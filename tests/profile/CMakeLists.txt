@@ -5,3 +5,7 @@ smodp_add_test(profile_alloc_test profiler_alloc_test.cc LIBS smodp_runtime)
 foreach(t profile_hooks_test profile_alloc_test)
   target_include_directories(${t} PRIVATE ${SMODP_SOURCE_DIR}/tests/runtime)
 endforeach()
+if(TARGET smodp_profile AND TARGET smodp_converter)
+  smodp_add_test(profile_report_test report_test.cc
+                 LIBS smodp_profile smodp_converter smodp_models_io smodp::opencv)
+endif()

@@ -15,6 +15,7 @@ int run_sim(int argc, char** argv);
 int run_eval(int argc, char** argv);
 int run_node(int argc, char** argv);
 int run_demo(int argc, char** argv);
+int run_profile(int argc, char** argv);
 
 const Command* commands(int* count) {
   static const Command kCommands[] = {
@@ -34,6 +35,8 @@ const Command* commands(int* count) {
       {"node", "the policy node: cameras and joint states in, action chunks out over DDS",
        run_node},
       {"demo", "the whole pipeline on the simulated robot, with a summary", run_demo},
+      {"profile", "memory and latency per expert, timeline, routing by skill, with pictures",
+       run_profile},
   };
   *count = static_cast<int>(sizeof(kCommands) / sizeof(kCommands[0]));
   return kCommands;

@@ -1,0 +1,204 @@
+// The profiled run: mapping, arena patterns, the profiler's memory and the chunk records.
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <stdexcept>
+
+#include "profile.h"
+#include "smodp/models/diffusion.h"
+
+namespace smodp::profile {
+namespace {
+
+// Buffers Policy::create writes (the weight table, the schedule and the timesteps): a
+// pattern over them would destroy the policy, so their high-water mark is what create wrote.
+int64_t written_by_create(const std::string& name, const models::ModelConfig& c, int tensors) {
+  if (name == "weights.refs") return static_cast<int64_t>(tensors * sizeof(runtime::TensorRef));
+  if (name == "diff.abar") return static_cast<int64_t>(c.train_steps) * 8;
+  if (name == "diff.steps") return static_cast<int64_t>(c.infer_steps) * 4;
+  return -1;
+}
+
+void fail(const std::string& what, const runtime::Status& s) {
+  throw std::runtime_error(what + ": " + runtime::to_string(s.code) + ": " + s.message);
+}
+
+}  // namespace
+
+Session::Session(const SessionOptions& o) : opts_(o) {
+  const int fd = ::open(o.model.c_str(), O_RDONLY);
+  struct stat st;
+  if (fd < 0 || fstat(fd, &st) != 0 || st.st_size <= 0) {
+    if (fd >= 0) ::close(fd);
+    throw std::runtime_error("cannot read " + o.model);
+  }
+  size_ = static_cast<size_t>(st.st_size);
+  void* m = mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
+  ::close(fd);
+  if (m == MAP_FAILED) throw std::runtime_error("cannot map " + o.model);
+  map_ = static_cast<const uint8_t*>(m);
+  runtime::Status s = runtime::load_model(map_, size_, &view_);
+  if (!s.ok()) fail(o.model, s);
+  const auto& c = view_.config();
+  const size_t arena = (view_.arena_bytes() + 63) / 64 * 64;
+  arena_ = static_cast<uint8_t*>(std::aligned_alloc(runtime::kArenaAlignment, arena));
+  if (!arena_) throw std::runtime_error("cannot allocate the arena");
+  const size_t pb = runtime::Profiler::required_bytes(c, std::max(1, o.max_chunks));
+  prof_mem_.resize(pb / 8 + 1);
+  s = prof_.init(c, std::max(1, o.max_chunks), prof_mem_.data(), prof_mem_.size() * 8);
+  if (!s.ok()) fail("profiler", s);
+  runtime::PolicyOptions po;
+  if (!runtime::parse_kernel_path(o.kernel.c_str(), &po.kernel))
+    throw std::runtime_error("unknown kernel path '" + o.kernel + "'");
+  po.dense_experts = o.dense_experts;
+  po.profiler = &prof_;
+  s = runtime::Policy::create(view_, arena_, view_.arena_bytes(), po, &policy_);
+  if (!s.ok()) fail(o.model, s);
+  fill_pattern(0xA5);
+}
+
+Session::~Session() {
+  std::free(arena_);
+  if (map_) munmap(const_cast<uint8_t*>(map_), size_);
+}
+
+int Session::find_task(const std::string& name) const {
+  return view_.find_task(name.c_str());
+}
+
+void Session::fill_pattern(uint8_t pattern) {
+  const auto& plan = view_.plan();
+  for (int i = 0; i < plan.count; ++i) {
+    const auto& b = plan.buffers[i];
+    if (written_by_create(b.name, config(), view_.tensor_count()) < 0)
+      std::memset(arena_ + b.offset, pattern, b.size);
+  }
+}
+
+std::vector<int64_t> Session::scan(uint8_t pattern) const {
+  const auto& plan = view_.plan();
+  std::vector<int64_t> hw(plan.count, -1);
+  for (int i = 0; i < plan.count; ++i) {
+    const auto& b = plan.buffers[i];
+    const int64_t fixed = written_by_create(b.name, config(), view_.tensor_count());
+    if (fixed >= 0) {
+      hw[i] = fixed - 1;
+      continue;
+    }
+    for (int64_t k = static_cast<int64_t>(b.size) - 1; k >= 0; --k)
+      if (arena_[b.offset + k] != pattern) {
+        hw[i] = k;
+        break;
+      }
+  }
+  return hw;
+}
+
+const runtime::ActResult& Session::act(const runtime::Observation& obs, const runtime::Goal& goal,
+                                       uint64_t seed, const std::string& source, int time_step,
+                                       const std::string& annotated) {
+  if (!have_first_) {
+    const size_t px = static_cast<size_t>(obs.image_width) * obs.image_height * 3;
+    for (int i = 0; i < obs.image_count; ++i)
+      first_images_.emplace_back(obs.images[i], obs.images[i] + px);
+    first_proprio_.assign(obs.proprio, obs.proprio + obs.proprio_dim);
+    first_task_ = goal.embedding ? -1 : goal.task_index;
+    if (goal.embedding) first_goal_.assign(goal.embedding, goal.embedding + goal.embedding_dim);
+    first_seed_ = seed;
+    have_first_ = true;
+  }
+  const runtime::Status s = policy_.act(obs, goal, seed, &last_);
+  if (!s.ok()) fail("policy", s);
+  ChunkRecord r;
+  r.source = source;
+  r.time_step = time_step;
+  r.annotated = annotated;
+  r.predicted = last_.skill_index;
+  if (last_.experts) r.experts.assign(last_.experts, last_.experts + last_.n_layers * last_.top_k);
+  records_.push_back(std::move(r));
+  return last_;
+}
+
+void Session::act_random(int i) {
+  const auto& c = config();
+  const size_t px = static_cast<size_t>(c.image_size) * c.image_size * 3;
+  std::vector<std::vector<uint8_t>> images(c.n_views * c.n_frames, std::vector<uint8_t>(px));
+  std::vector<const uint8_t*> ptrs;
+  for (size_t v = 0; v < images.size(); ++v) {
+    for (size_t k = 0; k < px; ++k)
+      images[v][k] = static_cast<uint8_t>(models::noise_word(0x5eed + i, v * px + k) >> 56);
+    ptrs.push_back(images[v].data());
+  }
+  std::vector<float> proprio(c.proprio_dim), goal(c.text_dim);
+  for (int k = 0; k < c.proprio_dim; ++k)
+    proprio[k] = static_cast<float>(
+        static_cast<double>(models::noise_word(0xf00d + i, k) >> 11) * 0x1p-53 * 2 - 1);
+  for (int k = 0; k < c.text_dim; ++k) goal[k] = (k % 7) * 0.05f - 0.15f;
+  runtime::Observation obs;
+  obs.images = ptrs.data();
+  obs.image_count = static_cast<int>(ptrs.size());
+  obs.image_width = obs.image_height = c.image_size;
+  obs.proprio = proprio.data();
+  obs.proprio_dim = c.proprio_dim;
+  const int tasks = view_.task_count();
+  const runtime::Goal g =
+      tasks > 0 ? runtime::Goal::task(i % tasks) : runtime::Goal::raw(goal.data(), c.text_dim);
+  act(obs, g, static_cast<uint64_t>(i), "random", i, "");
+}
+
+std::vector<int64_t> Session::arena_high_water() {
+  std::vector<int64_t> hw = scan(0xA5);
+  if (!have_first_) return hw;
+  // Replay the first chunk over the second pattern with a policy of its own (no profiler, so
+  // the profile's totals stay those of the run); create rewrites the same table and schedule.
+  fill_pattern(0x5A);
+  runtime::PolicyOptions po;
+  runtime::parse_kernel_path(opts_.kernel.c_str(), &po.kernel);
+  po.dense_experts = opts_.dense_experts;
+  runtime::Policy replay;
+  runtime::Status s = runtime::Policy::create(view_, arena_, view_.arena_bytes(), po, &replay);
+  if (!s.ok()) fail("replay", s);
+  std::vector<const uint8_t*> ptrs;
+  for (const auto& im : first_images_) ptrs.push_back(im.data());
+  runtime::Observation obs;
+  obs.images = ptrs.data();
+  obs.image_count = static_cast<int>(ptrs.size());
+  obs.image_width = obs.image_height = config().image_size;
+  obs.proprio = first_proprio_.data();
+  obs.proprio_dim = static_cast<int>(first_proprio_.size());
+  const runtime::Goal g =
+      first_task_ >= 0
+          ? runtime::Goal::task(first_task_)
+          : runtime::Goal::raw(first_goal_.data(), static_cast<int>(first_goal_.size()));
+  runtime::ActResult r;
+  s = replay.act(obs, g, first_seed_, &r);
+  if (!s.ok()) fail("replay", s);
+  const std::vector<int64_t> hw2 = scan(0x5A);
+  for (size_t i = 0; i < hw.size(); ++i) hw[i] = std::max(hw[i], hw2[i]);
+  return hw;
+}
+
+ProcessMemory process_memory() {
+  ProcessMemory m;
+  std::ifstream in("/proc/self/status");
+  std::string key;
+  while (in >> key) {
+    uint64_t kb = 0;
+    if (key == "VmHWM:" && in >> kb) m.peak_rss = kb * 1024;
+    if (key == "VmRSS:" && in >> kb) m.rss = kb * 1024;
+  }
+  if (m.peak_rss == 0) {  // no /proc: getrusage's maximum resident set (KiB on Linux)
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) == 0) m.peak_rss = static_cast<uint64_t>(ru.ru_maxrss) * 1024;
+  }
+  return m;
+}
+
+}  // namespace smodp::profile
