@@ -8,7 +8,15 @@
 
 namespace smodp::cli {
 
+#if SMODP_HAVE_SIM && SMODP_HAVE_DDS
+int run_eval_via_dds(int argc, char** argv);  // cmd_node.cc
+#endif
+
 int run_eval(int argc, char** argv) {
+#if SMODP_HAVE_SIM && SMODP_HAVE_DDS
+  for (int i = 1; i < argc; ++i)
+    if (std::string(argv[i]) == "--via-dds") return run_eval_via_dds(argc, argv);
+#endif
 #if SMODP_HAVE_SIM
   CLI::App app{
       "Closed-loop evaluation: runs the policy on the simulated robot from the suite's "

@@ -9,6 +9,10 @@
 
 namespace smodp::cli {
 
+#if SMODP_HAVE_SIM && SMODP_HAVE_DDS
+int run_sim_serve(int argc, char** argv);  // cmd_node.cc
+#endif
+
 #if SMODP_HAVE_SIM
 namespace {
 
@@ -62,9 +66,10 @@ int run_tasks(CLI::App& app, int argc, char** argv) {
 int run_sim(int argc, char** argv) {
 #if SMODP_HAVE_SIM
   const char* usage =
-      "usage: smodp sim <collect|tasks> [options]\n"
+      "usage: smodp sim <collect|tasks|serve> [options]\n"
       "  collect  scripted demonstrations in LIBERO's HDF5 layout, annotations, task list\n"
-      "  tasks    list a suite's tasks and their skills\n";
+      "  tasks    list a suite's tasks and their skills\n"
+      "  serve    the simulated robot on DDS, driven by a policy node (smodp node)\n";
   if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) {
     std::printf("%s", usage);
     return argc < 2 ? 2 : 0;
@@ -76,6 +81,9 @@ int run_sim(int argc, char** argv) {
                    "smodp sim collect"};
       return run_collect(app, argc - 1, argv + 1);
     }
+#if SMODP_HAVE_DDS
+    if (sub == "serve") return run_sim_serve(argc - 1, argv + 1);
+#endif
     if (sub == "tasks") {
       CLI::App app{"List the tasks of a suite.", "smodp sim tasks"};
       return run_tasks(app, argc - 1, argv + 1);

@@ -100,7 +100,11 @@ PolicyNode::Impl::~Impl() = default;
 
 void PolicyNode::Impl::set_state(NodeState s, const std::string& why) {
   // Called with `mu` held.
-  if (s == st && why == reason) return;
+  if (s == st) {
+    // Only the details changed (an age ticking up): the next periodic heartbeat carries them.
+    reason = why;
+    return;
+  }
   const bool entering_hold = s == NodeState::kHold && st != NodeState::kHold;
   if (entering_hold) stats.holds++;
   if (s == NodeState::kRunning && st != NodeState::kRunning) running_since_ns = now_ns();

@@ -1,0 +1,124 @@
+// `smodp eval --via-dds`: the in-process eval's episodes, with the policy in a node.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "smodp/sdk/policy_runner.h"
+#include "smodp/sim/dds_robot.h"
+
+namespace smodp::sim {
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+std::string DdsEvalResult::to_json() const {
+  nlohmann::json j = nlohmann::json::parse(eval.to_json());
+  j["via_dds"] = true;
+  j["seed_mismatches"] = seed_mismatches;
+  j["round_trip_ms_median"] = round_trip_ms_median;
+  nlohmann::json eps = nlohmann::json::array();
+  for (size_t i = 0; i < episodes.size(); ++i) {
+    const auto& e = episodes[i];
+    char digest[24];
+    std::snprintf(digest, sizeof(digest), "%016llx",
+                  static_cast<unsigned long long>(e.action_digest));
+    eps.push_back({{"task", episode_task[i]},
+                   {"episode", episode_index[i]},
+                   {"success", e.success},
+                   {"steps", e.steps},
+                   {"chunks", e.chunks},
+                   {"republished", e.republished},
+                   {"seed_mismatches", e.seed_mismatches},
+                   {"action_digest", digest}});
+  }
+  j["episode_results"] = eps;
+  return j.dump(2);
+}
+
+DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  const Suite suite = make_suite(o.suite);
+  if (o.episodes <= 0 || d.first_episode < 0)
+    throw std::runtime_error("eval: --episodes must be >= 1 and the first episode >= 0");
+  std::vector<int> tasks = o.tasks;
+  if (tasks.empty())
+    for (size_t t = 0; t < suite.tasks.size(); ++t) tasks.push_back(static_cast<int>(t));
+  for (int t : tasks)
+    if (t < 0 || t >= static_cast<int>(suite.tasks.size()))
+      throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range");
+  int image_size = d.image_size;
+  if (!o.model.empty()) {  // only to render at the model's resolution and fail early
+    std::string err;
+    auto probe = sdk::PolicyRunner::load(o.model, sdk::RunnerOptions{}, &err);
+    if (!probe) throw std::runtime_error(err);
+    const auto& c = probe->config();
+    if (c.action_dim != 7 || c.proprio_dim != 9 || c.n_views != 2)
+      throw std::runtime_error(o.model + ": not a policy for the simulated robot");
+    if (image_size <= 0) image_size = c.image_size;
+  }
+  if (image_size <= 0) image_size = 128;
+  DdsRobotOptions ro = d.robot;
+  if (o.n_exec > 0) ro.n_exec = o.n_exec;
+  DdsRobot robot(ro);
+  if (!robot.wait_for_node(ro.node_timeout))
+    throw std::runtime_error("eval --via-dds: no node publishes chunks on domain " +
+                             std::to_string(ro.domain) + " (start `smodp node`)");
+  DdsEvalResult res;
+  std::vector<TaskResult> per(suite.tasks.size());
+  std::vector<double> inference, round_trip;
+  std::unique_ptr<SimEnv> env;
+  int env_task = -1, done = 0, succ = 0;
+  const size_t total = static_cast<size_t>(o.episodes) * tasks.size();
+  for (int e = d.first_episode; e < d.first_episode + o.episodes; ++e) {
+    for (int t : tasks) {
+      if (t != env_task) {
+        env = std::make_unique<SimEnv>(suite.tasks[t], image_size);
+        env_task = t;
+      }
+      DdsEpisode ep = robot.run_episode(*env, suite, t, e, o.seed);
+      per[t].episodes++;
+      per[t].successes += ep.success;
+      per[t].mean_steps += ep.steps;
+      res.seed_mismatches += ep.seed_mismatches;
+      inference.insert(inference.end(), ep.inference_ms.begin(), ep.inference_ms.end());
+      round_trip.insert(round_trip.end(), ep.round_trip_ms.begin(), ep.round_trip_ms.end());
+      res.eval.chunks += ep.chunks;
+      succ += ep.success;
+      ++done;
+      res.episode_task.push_back(t);
+      res.episode_index.push_back(e);
+      res.episodes.push_back(std::move(ep));
+      if (o.progress)
+        std::fprintf(stderr, "\reval %s via DDS: %d/%zu episodes, %d successes  %.0f s",
+                     o.suite.c_str(), done, total, succ,
+                     std::chrono::duration<double>(Clock::now() - t0).count());
+    }
+  }
+  if (o.progress) std::fprintf(stderr, "\n");
+  for (int t : tasks) {
+    TaskResult tr = per[t];
+    tr.name = suite.tasks[t].name;
+    tr.instruction = suite.tasks[t].instruction;
+    if (tr.episodes) tr.mean_steps /= tr.episodes;
+    res.eval.episodes += tr.episodes;
+    res.eval.successes += tr.successes;
+    res.eval.tasks.push_back(tr);
+  }
+  res.eval.success_rate =
+      res.eval.episodes ? static_cast<double>(res.eval.successes) / res.eval.episodes : 0.0;
+  res.eval.act_ms_median = median(inference);
+  res.round_trip_ms_median = median(round_trip);
+  res.eval.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return res;
+}
+
+}  // namespace smodp::sim

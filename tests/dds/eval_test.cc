@@ -1,0 +1,125 @@
+// `smodp eval --via-dds` against the in-process eval: same model, same seeds, same episodes.
+#include <gtest/gtest.h>
+
+#include "dds_harness.h"
+#include "sim_random.h"
+#include "smodp/sdk/policy_runner.h"
+#include "smodp/sim/dds_robot.h"
+
+namespace smodp::test {
+namespace {
+
+// The in-process closed loop of `smodp eval` for one episode, folding every executed action
+// into the digest the DDS robot computes.
+sim::DdsEpisode replay(sdk::PolicyRunner& runner, const sim::Suite& suite, int t, int e,
+                       uint64_t seed) {
+  const auto& cfg = runner.config();
+  sim::SimEnv env(suite.tasks[t], cfg.image_size);
+  const int task_index = runner.find_task(suite.tasks[t].instruction);
+  EXPECT_GE(task_index, 0);
+  env.reset(sim::initial_state(suite, t, e));
+  sim::Observation ob;
+  std::vector<float> chunk(static_cast<size_t>(cfg.horizon) * cfg.action_dim);
+  sim::DdsEpisode out;
+  out.action_digest = 0xcbf29ce484222325ULL;
+  int in_chunk = cfg.n_exec;
+  while (!env.done()) {
+    if (in_chunk >= cfg.n_exec) {
+      env.observe(&ob);
+      const uint8_t* imgs[2] = {ob.agentview.data(), ob.eye_in_hand.data()};
+      float proprio[9];
+      std::copy(ob.joint_states, ob.joint_states + 7, proprio);
+      std::copy(ob.gripper_states, ob.gripper_states + 2, proprio + 7);
+      runtime::Observation obs;
+      obs.images = imgs;
+      obs.image_count = 2;
+      obs.image_width = obs.image_height = cfg.image_size;
+      obs.proprio = proprio;
+      obs.proprio_dim = 9;
+      runtime::ActResult res;
+      const uint64_t s =
+          sim::hash_seed("eval", seed, static_cast<uint64_t>(t) << 32 | e) + out.chunks;
+      EXPECT_EQ(s, sim::eval_chunk_seed(seed, t, e) + out.chunks);
+      EXPECT_TRUE(runner.act(obs, runtime::Goal::task(task_index), s, &res).ok());
+      std::copy(res.actions, res.actions + chunk.size(), chunk.begin());
+      in_chunk = 0;
+      out.chunks++;
+    }
+    const float* a = chunk.data() + static_cast<size_t>(in_chunk) * cfg.action_dim;
+    out.action_digest = sim::digest_action(out.action_digest, a, cfg.action_dim);
+    env.step(a);
+    ++in_chunk;
+  }
+  out.success = env.success();
+  out.steps = env.steps();
+  env.hand_position(out.hand);
+  return out;
+}
+
+TEST(EvalViaDds, SameEpisodesAsTheInProcessEval) {
+  use_loopback_config();
+  const std::string dir = temp_dir("eval");
+  const sim::Suite suite = sim::make_suite("multi");
+  std::vector<TaskEntry> tasks;
+  for (const auto& t : suite.tasks) tasks.push_back({t.name, t.instruction});
+  const std::string model = make_tiny_model(dir, tasks);
+  const int domain = 65;
+  NodeProcess node(model, write_node_config(dir), domain, dir + "/node.log");
+
+  sim::EvalOptions o;
+  o.model = model;
+  o.suite = "multi";
+  o.episodes = 2;
+  o.tasks = {0, 3};
+  o.seed = 11;
+  o.progress = false;
+  o.workers = 2;
+  sim::DdsEvalOptions d;
+  d.robot.domain = domain;
+  const sim::DdsEvalResult via = sim::evaluate_via_dds(o, d);
+  const sim::EvalResult in = sim::evaluate(o);
+
+  ASSERT_EQ(via.eval.tasks.size(), in.tasks.size());
+  EXPECT_EQ(via.eval.successes, in.successes);
+  EXPECT_EQ(via.eval.chunks, in.chunks);
+  for (size_t i = 0; i < in.tasks.size(); ++i) {
+    EXPECT_EQ(via.eval.tasks[i].successes, in.tasks[i].successes) << in.tasks[i].name;
+    EXPECT_DOUBLE_EQ(via.eval.tasks[i].mean_steps, in.tasks[i].mean_steps) << in.tasks[i].name;
+  }
+  EXPECT_EQ(via.seed_mismatches, 0);
+  std::string err;
+  auto runner = sdk::PolicyRunner::load(model, sdk::RunnerOptions{}, &err);
+  ASSERT_TRUE(runner) << err;
+  ASSERT_EQ(via.episodes.size(), 4u);
+  for (size_t i = 0; i < via.episodes.size(); ++i) {
+    const auto& v = via.episodes[i];
+    const auto r = replay(*runner, suite, via.episode_task[i], via.episode_index[i], o.seed);
+    EXPECT_EQ(v.action_digest, r.action_digest) << "episode " << i;  // every action, bit for bit
+    EXPECT_EQ(v.steps, r.steps);
+    EXPECT_EQ(v.chunks, r.chunks);
+    EXPECT_EQ(v.success, r.success);
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(v.hand[k], r.hand[k]);
+  }
+  EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
+}
+
+TEST(EvalViaDds, FailsClearlyWithoutANode) {
+  use_loopback_config();
+  sim::EvalOptions o;
+  o.suite = "multi";
+  o.episodes = 1;
+  o.tasks = {0};
+  o.progress = false;
+  sim::DdsEvalOptions d;
+  d.robot.domain = 66;
+  d.robot.node_timeout = 1.0;
+  try {
+    sim::evaluate_via_dds(o, d);
+    FAIL() << "no node serves domain 66";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("no node"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace smodp::test

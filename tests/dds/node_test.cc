@@ -1,0 +1,215 @@
+// `smodp node` as a separate process, driven by a fake robot in this one.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <thread>
+
+#include "dds_harness.h"
+#include "smodp/sdk/policy_runner.h"
+
+namespace smodp::test {
+namespace {
+
+constexpr int kSize = 64;  // the tiny model's image size
+const char* kTask = "put the red cube on the blue plate";
+
+class NodeTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    use_loopback_config();
+    dir_ = new std::string(temp_dir("node"));
+    model_ = new std::string(make_tiny_model(
+        *dir_, {{"red_cube_blue_plate", kTask}, {"open_drawer", "open the drawer"}}));
+  }
+  static void TearDownTestSuite() {
+    delete dir_;
+    delete model_;
+  }
+  void start(int domain, const std::string& extra = "") {
+    domain_ = domain;
+    config_ = write_node_config(*dir_, extra);
+    log_ = *dir_ + "/node_" + std::to_string(domain) + ".log";
+    node_ = std::make_unique<NodeProcess>(*model_, config_, domain, log_);
+    robot_ = std::make_unique<FakeRobot>(domain);
+    ASSERT_TRUE(robot_->wait_node(20)) << node_->log();
+  }
+  // What the node must compute: the same images, proprio, task and seed in process.
+  std::vector<float> expected(const std::vector<uint8_t>& img, const std::vector<double>& pos,
+                              uint64_t seed) {
+    std::string err;
+    auto r = sdk::PolicyRunner::load(*model_, sdk::RunnerOptions{}, &err);
+    EXPECT_TRUE(r) << err;
+    const uint8_t* imgs[2] = {img.data(), img.data()};
+    float proprio[9];
+    for (int i = 0; i < 9; ++i) proprio[i] = static_cast<float>(pos[i]);
+    runtime::Observation obs;
+    obs.images = imgs;
+    obs.image_count = 2;
+    obs.image_width = obs.image_height = kSize;
+    obs.proprio = proprio;
+    obs.proprio_dim = 9;
+    runtime::ActResult res;
+    EXPECT_TRUE(r->act(obs, runtime::Goal::task(r->find_task(kTask)), seed, &res).ok());
+    return std::vector<float>(res.actions, res.actions + res.horizon * res.action_dim);
+  }
+
+  static std::string* dir_;
+  static std::string* model_;
+  int domain_ = 0;
+  std::string config_, log_;
+  std::unique_ptr<NodeProcess> node_;
+  std::unique_ptr<FakeRobot> robot_;
+};
+std::string* NodeTest::dir_ = nullptr;
+std::string* NodeTest::model_ = nullptr;
+
+TEST_F(NodeTest, ObservationInChunkAndTrajectoryOutAcrossProcesses) {
+  start(61);
+  robot_->send_task(kTask, 7, true, 1000);
+  const auto img = test_image(kSize, 1);
+  const auto pos = test_joints(1);
+  FakeRobot::Chunk c;
+  bool got = false;
+  int64_t stamp = 0;
+  for (int attempt = 0; attempt < 5 && !got; ++attempt) {  // the task may still be on its way
+    stamp = dds::now_ns();
+    robot_->send_observation(stamp, img, kSize, pos);
+    got = robot_->wait_chunk(stamp, 2, &c);
+  }
+  ASSERT_TRUE(got) << node_->log();
+  EXPECT_EQ(c.task_id, 7u);
+  EXPECT_EQ(c.task, kTask);
+  EXPECT_EQ(c.horizon, 10u);
+  EXPECT_EQ(c.action_dim, 7u);
+  EXPECT_EQ(c.n_exec, 8u);
+  EXPECT_FLOAT_EQ(c.dt, 0.05f);
+  EXPECT_EQ(c.seed, 1000u);              // the first chunk of a seeded task: seed + 0
+  EXPECT_EQ(c.experts.size(), 2u * 2u);  // tiny: 2 layers x top-2
+  // Bit for bit what the policy computes in process from the same inputs and seed.
+  EXPECT_EQ(c.actions, expected(img, pos, 1000));
+
+  FakeRobot::Trajectory t;
+  ASSERT_TRUE(robot_->wait_trajectory(2, &t, false));
+  ASSERT_EQ(t.points.size(), 10u);
+  EXPECT_EQ(t.stamp, stamp);
+  EXPECT_EQ(t.names.front(), "a0");
+  for (int i = 0; i < 10; ++i) {
+    EXPECT_NEAR(t.times[i], (i + 1) * 0.05, 1e-9);
+    for (int a = 0; a < 7; ++a)
+      EXPECT_EQ(t.points[i][a], static_cast<double>(c.actions[i * 7 + a]));
+  }
+  // The next observation of the same task gets the next seed.
+  const int64_t s2 = dds::now_ns();
+  robot_->send_observation(s2, img, kSize, pos);
+  FakeRobot::Chunk c2;
+  ASSERT_TRUE(robot_->wait_chunk(s2, 3, &c2));
+  EXPECT_EQ(c2.seed, 1001u);
+  EXPECT_EQ(c2.seq, c.seq + 1);
+  EXPECT_EQ(node_->stop(SIGTERM), 0) << node_->log();  // clean shutdown on SIGTERM
+  EXPECT_NE(node_->log().find("stopped on"), std::string::npos);
+}
+
+TEST_F(NodeTest, StaleObservationsHoldWithADiagnosticAndFreshOnesResume) {
+  start(62, ", \"max_age\": 0.3");
+  robot_->send_task(kTask, 1, false, 0);
+  const auto img = test_image(kSize, 2);
+  const auto pos = test_joints(2);
+  // Two seconds old: the robot's clock says this is history.
+  const int64_t old = dds::now_ns() - 2000000000LL;
+  for (int i = 0; i < 3; ++i) robot_->send_observation(old, img, kSize, pos);
+  FakeRobot::Heartbeat hb;
+  ASSERT_TRUE(robot_->wait_heartbeat("HOLD", "stale", 5, &hb)) << node_->log();
+  EXPECT_EQ(hb.state, 3);
+  std::string v;
+  EXPECT_TRUE(robot_->wait_diagnostic(
+      "reason", [](const std::string& s) { return s.find("stale") != std::string::npos; }, 3, &v));
+  FakeRobot::Trajectory stop;
+  EXPECT_TRUE(robot_->wait_trajectory(2, &stop, true));  // the hold's stop trajectory
+  FakeRobot::Chunk c;
+  EXPECT_FALSE(robot_->wait_chunk(0, 0.5, &c));  // nothing planned from stale input
+  // A camera that stops while the other goes on: HOLD naming that camera.
+  for (int i = 0; i < 20; ++i) {
+    const int64_t s = dds::now_ns();
+    robot_->send_image(1, s, kSize, kSize, "rgb8", kSize * 3, img);
+    robot_->send_joints(s, pos);
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  }
+  EXPECT_TRUE(robot_->wait_heartbeat("HOLD", "camera agentview", 3)) << node_->log();
+  bool got = false;
+  for (int attempt = 0; attempt < 5 && !got; ++attempt) {
+    const int64_t s = dds::now_ns();
+    robot_->send_observation(s, img, kSize, pos);
+    got = robot_->wait_chunk(s, 2, &c);
+  }
+  EXPECT_TRUE(got) << node_->log();
+  EXPECT_TRUE(robot_->wait_heartbeat("RUNNING", "", 3));
+}
+
+TEST_F(NodeTest, MalformedSamplesAreCountedAndRejectedWhileTheNodeKeepsServing) {
+  start(63);
+  robot_->send_task(kTask, 1, false, 0);
+  const auto img = test_image(kSize, 3);
+  const auto pos = test_joints(3);
+  const int64_t s = dds::now_ns();
+  robot_->send_image(0, s, kSize, kSize, "yuv422", kSize * 2, img);    // unknown encoding
+  robot_->send_image(1, s, kSize, kSize + 1, "rgb8", kSize * 3, img);  // too few bytes
+  robot_->send_image(0, s, kSize, kSize, "rgb8", kSize * 3 - 1, img);  // bad step
+  std::vector<double> nan_pos = pos;
+  nan_pos[4] = std::nan("");
+  robot_->send_joints(s, nan_pos);
+  robot_->send_joints(s, std::vector<double>(5, 0.0));       // wrong joint count
+  robot_->send_task("juggle three chainsaws", 2, false, 0);  // not in the model's table
+  auto positive = [](const std::string& v) { return std::stoll(v) > 0; };
+  EXPECT_TRUE(robot_->wait_diagnostic("malformed_images", positive, 5)) << node_->log();
+  EXPECT_TRUE(robot_->wait_diagnostic("malformed_joint_states", positive, 5));
+  EXPECT_TRUE(robot_->wait_diagnostic("unknown_tasks", positive, 5));
+  std::string images;
+  EXPECT_TRUE(robot_->wait_diagnostic(
+      "malformed_images", [](const std::string& v) { return std::stoll(v) >= 3; }, 5, &images));
+  // A large BGR frame of another size is fine: cropped, resized, converted.
+  std::vector<uint8_t> big(160 * 120 * 3, 90);
+  FakeRobot::Chunk c;
+  bool got = false;
+  for (int attempt = 0; attempt < 5 && !got; ++attempt) {
+    const int64_t t = dds::now_ns();
+    robot_->send_image(0, t, 160, 120, "bgr8", 160 * 3, big);
+    robot_->send_image(1, t, kSize, kSize, "rgb8", kSize * 3, img);
+    robot_->send_joints(t, pos);
+    got = robot_->wait_chunk(t, 2, &c);
+  }
+  ASSERT_TRUE(got) << node_->log();
+  EXPECT_EQ(c.task, kTask);  // the unknown task was rejected, the old one kept
+  EXPECT_TRUE(node_->running());
+}
+
+TEST_F(NodeTest, RestartedNodePicksUpTheLatchedTaskAndServesAgain) {
+  start(64);
+  robot_->send_task(kTask, 5, true, 77);
+  const auto img = test_image(kSize, 4);
+  const auto pos = test_joints(4);
+  // The robot streams at 50 Hz throughout, whatever the node does.
+  std::atomic<bool> stop{false};
+  std::thread streamer([&] {
+    while (!stop) {
+      robot_->send_observation(dds::now_ns(), img, kSize, pos);
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  FakeRobot::Chunk c;
+  ASSERT_TRUE(robot_->wait_chunk(0, 10, &c)) << node_->log();
+  EXPECT_EQ(node_->stop(SIGINT), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  while (robot_->wait_chunk(0, 0.05, &c)) {
+  }  // drain what was in flight
+  node_ = std::make_unique<NodeProcess>(*model_, config_, domain_, log_ + ".2");
+  ASSERT_TRUE(robot_->wait_chunk(0, 20, &c)) << node_->log();
+  EXPECT_EQ(c.task_id, 5u);  // the task came from the writer's latched sample
+  EXPECT_EQ(c.task, kTask);
+  stop = true;
+  streamer.join();
+  EXPECT_EQ(node_->stop(SIGTERM), 0);
+}
+
+}  // namespace
+}  // namespace smodp::test
