@@ -1,0 +1,138 @@
+// Lane-parallel bodies of exec_conv.cc, included once per SIMD clone inside a namespace that
+// defines V (a GCC/Clang vector of floats) and under that clone's target pragma, so every
+// helper, the broadcasts included, is compiled for the clone's instruction set. Nothing here
+// lets lanes interact: each lane performs the scalar reference's sequence of operations.
+
+constexpr int L = static_cast<int>(sizeof(V) / sizeof(float));
+
+inline V load(const float* p) {
+  V v;
+  std::memcpy(&v, p, sizeof(V));
+  return v;
+}
+
+inline void store(float* p, V v) { std::memcpy(p, &v, sizeof(V)); }
+
+// s - 0 is s exactly (signed zeros too), so this is a plain broadcast.
+inline V splat(float s) { return s - V{}; }
+
+inline D4 widen(const float* p) {
+  F4 v;
+  std::memcpy(&v, p, sizeof(F4));
+  return __builtin_convertvector(v, D4);
+}
+
+// CB output channels x two vectors of flat outputs at a time: each input load feeds CB
+// multiply-adds, each weight broadcast two.
+template <int CB>
+inline void conv_block(const ConvArgs& a, int co0) {
+  const ConvGeometry& g = *a.g;
+  const long wstride = static_cast<long>(a.cin) * 9;
+  const float* w0 = a.w + co0 * wstride;
+  for (long q0 = 0; q0 < g.flat; q0 += 2 * L) {
+    V acc[CB][2];
+    for (int j = 0; j < CB; ++j) acc[j][0] = acc[j][1] = splat(a.bias[co0 + j]);
+    for (int ci = 0; ci < a.cin; ++ci) {
+      const float* s = a.pad + ci * g.ci_stride + q0;
+      const float* wc = w0 + ci * 9;
+      for (int t = 0; t < 9; ++t) {
+        const V x0 = load(s + g.taps[t]);
+        const V x1 = load(s + g.taps[t] + L);
+        for (int j = 0; j < CB; ++j) {
+          const V wv = splat(wc[j * wstride + t]);
+          acc[j][0] = acc[j][0] + x0 * wv;
+          acc[j][1] = acc[j][1] + x1 * wv;
+        }
+      }
+    }
+    for (int j = 0; j < CB; ++j) {
+      float* f = a.flat + (co0 + j) * g.flat + q0;
+      store(f, acc[j][0]);
+      store(f + L, acc[j][1]);
+    }
+  }
+}
+
+void conv(const ConvArgs& a) {
+  int co = 0;
+  for (; co + 4 <= a.cout; co += 4) conv_block<4>(a, co);
+  switch (a.cout - co) {
+    case 3:
+      conv_block<3>(a, co);
+      break;
+    case 2:
+      conv_block<2>(a, co);
+      break;
+    case 1:
+      conv_block<1>(a, co);
+      break;
+    default:
+      break;
+  }
+}
+
+inline double reduce8(D4 lo, D4 hi) {
+  return ((lo[0] + hi[0]) + (lo[2] + hi[2])) + ((lo[1] + hi[1]) + (lo[3] + hi[3]));
+}
+
+void group_norm(float* x, int channels, long plane, int groups, const float* gamma,
+                const float* beta, bool relu) {
+  const int per = channels / groups;
+  for (int gi = 0; gi < groups; ++gi) {
+    float* base = x + static_cast<long>(gi) * per * plane;
+    const long n = per * plane;
+    const long body = n & ~7L;
+    D4 lo = {0, 0, 0, 0}, hi = {0, 0, 0, 0};
+    for (long i = 0; i < body; i += 8) {
+      lo += widen(base + i);
+      hi += widen(base + i + 4);
+    }
+    for (long i = body; i < n; ++i) (i & 4 ? hi : lo)[i & 3] += base[i];
+    const double mean = reduce8(lo, hi) / static_cast<double>(n);
+    const D4 mv = {mean, mean, mean, mean};
+    lo = D4{0, 0, 0, 0};
+    hi = D4{0, 0, 0, 0};
+    for (long i = 0; i < body; i += 8) {
+      const D4 d0 = widen(base + i) - mv;
+      const D4 d1 = widen(base + i + 4) - mv;
+      lo += d0 * d0;
+      hi += d1 * d1;
+    }
+    for (long i = body; i < n; ++i) {
+      const double d = base[i] - mean;
+      (i & 4 ? hi : lo)[i & 3] += d * d;
+    }
+    const double var = reduce8(lo, hi) / static_cast<double>(n);
+    const float m = static_cast<float>(mean);
+    const float inv = static_cast<float>(1.0 / std::sqrt(var + 1e-5));
+    for (int ch = 0; ch < per; ++ch) {
+      const int c = gi * per + ch;
+      float* p = base + ch * plane;
+      const float s = inv * gamma[c], b = beta[c];
+      const V mvec = splat(m), sv = splat(s), bv = splat(b), zero = splat(0.0f);
+      long i = 0;
+      for (; i + L <= plane; i += L) {
+        V v = (load(p + i) - mvec) * sv + bv;
+        if (relu) v = v < zero ? zero : v;
+        store(p + i, v);
+      }
+      for (; i < plane; ++i) {
+        const float v = (p[i] - m) * s + b;
+        p[i] = relu && v < 0.0f ? 0.0f : v;
+      }
+    }
+  }
+}
+
+void add_relu(float* y, const float* t, long n) {
+  const V zero = splat(0.0f);
+  long i = 0;
+  for (; i + L <= n; i += L) {
+    const V v = load(y + i) + load(t + i);
+    store(y + i, v < zero ? zero : v);
+  }
+  for (; i < n; ++i) {
+    const float v = y[i] + t[i];
+    y[i] = v < 0.0f ? 0.0f : v;
+  }
+}
