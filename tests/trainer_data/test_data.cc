@@ -1,0 +1,228 @@
+// Reading LIBERO-layout HDF5 demonstrations, and every bad-data path.
+#include <gtest/gtest.h>
+#include <hdf5.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "fixture.h"
+#include "smodp/models/config_json.h"
+#include "smodp/trainer/data.h"
+
+namespace smodp::trainer {
+namespace {
+
+using test::FixtureOptions;
+
+models::ModelConfig tiny() {
+  return models::load_config("tiny");
+}
+
+// The message of the DataError `fn` throws ("" if it does not throw one).
+template <typename Fn>
+std::string error_of(Fn&& fn) {
+  try {
+    fn();
+  } catch (const DataError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Hdf5Demos, ReadsLiberoLayout) {
+  const std::string dir = test::temp_dir("reads");
+  const std::string path = dir + "/pick_cup_demo.hdf5";
+  FixtureOptions o;
+  o.demo_numbers = {10, 2, 0};  // numeric order, not the file's name order
+  test::write_fixture(path, o);
+  const auto cfg = tiny();
+  const auto demos = read_demo_file(path, DataOptions{}, &cfg);
+  ASSERT_EQ(demos.size(), 3u);
+  EXPECT_EQ(demos[0].name, "demo_0");
+  EXPECT_EQ(demos[1].name, "demo_2");
+  EXPECT_EQ(demos[2].name, "demo_10");
+  const Demo& d = demos[1];
+  EXPECT_EQ(d.key(), "pick_cup_demo/demo_2");
+  EXPECT_EQ(d.instruction, o.instruction);
+  EXPECT_DOUBLE_EQ(d.control_freq, 20.0);
+  EXPECT_EQ(d.length, 20);
+  EXPECT_EQ(d.image_size, 64);
+  EXPECT_EQ(d.n_views(), 2);
+  ASSERT_EQ(d.proprio_dim, 9);  // joint_states (7) + gripper_states (2)
+  ASSERT_EQ(d.action_dim, 7);
+  for (int t : {0, 7, 19}) {
+    for (int j = 0; j < 7; ++j) {
+      EXPECT_FLOAT_EQ(d.actions[t * 7 + j], test::fixture_action(2, t, j));
+      EXPECT_FLOAT_EQ(d.proprio[t * 9 + j], test::fixture_joint(2, t, j));
+    }
+    EXPECT_FLOAT_EQ(d.proprio[t * 9 + 7], test::fixture_gripper(2, t, 0));
+    EXPECT_FLOAT_EQ(d.proprio[t * 9 + 8], test::fixture_gripper(2, t, 1));
+    for (int v = 0; v < 2; ++v)
+      for (int y : {0, 31, 63})
+        for (int x : {0, 17, 63})
+          for (int c = 0; c < 3; ++c)
+            ASSERT_EQ(d.image(v, t)[(y * 64 + x) * 3 + c], test::fixture_pixel(2, v, t, y, x, c));
+  }
+}
+
+TEST(Hdf5Demos, InstructionAttributeAndControlFrequency) {
+  const std::string dir = test::temp_dir("attrs");
+  FixtureOptions o;
+  o.problem_info = false;
+  o.control_freq = 0;  // no env_args
+  o.demos = 1;
+  test::write_fixture(dir + "/a.hdf5", o);
+  auto demos = read_demo_file(dir + "/a.hdf5", DataOptions{});
+  EXPECT_EQ(demos[0].instruction, o.instruction);
+  EXPECT_DOUBLE_EQ(demos[0].control_freq, kDefaultControlFreq);
+  DataOptions opts;
+  opts.default_control_freq = 15;
+  EXPECT_DOUBLE_EQ(read_demo_file(dir + "/a.hdf5", opts)[0].control_freq, 15.0);
+
+  o.control_freq = 10;
+  test::write_fixture(dir + "/b.hdf5", o);
+  EXPECT_DOUBLE_EQ(read_demo_file(dir + "/b.hdf5", DataOptions{})[0].control_freq, 10.0);
+  opts.control_freq_override = 30;
+  EXPECT_DOUBLE_EQ(read_demo_file(dir + "/b.hdf5", opts)[0].control_freq, 30.0);
+}
+
+TEST(Hdf5Demos, ConfigurableKeys) {
+  const std::string dir = test::temp_dir("keys");
+  FixtureOptions o;
+  o.demos = 1;
+  test::write_fixture(dir + "/a.hdf5", o);
+  DataOptions opts;
+  opts.view_keys = {"eye_in_hand_rgb"};
+  opts.proprio_keys = {"ee_states", "gripper_states"};
+  const auto d = read_demo_file(dir + "/a.hdf5", opts)[0];
+  ASSERT_EQ(d.n_views(), 1);
+  EXPECT_EQ(d.image(0, 3)[5], test::fixture_pixel(0, 1, 3, 0, 1, 2));
+  ASSERT_EQ(d.proprio_dim, 8);
+  EXPECT_FLOAT_EQ(d.proprio[2 * 8 + 1], 0.5f - 0.02f);
+  // The tiny config has two views and 9 proprio values: this data does not fit it.
+  const auto cfg = tiny();
+  EXPECT_NE(error_of([&] { read_demo_file(dir + "/a.hdf5", opts, &cfg); }).find("proprio_dim"),
+            std::string::npos);
+}
+
+TEST(Hdf5Demos, ExpandsDirectoriesSorted) {
+  const std::string dir = test::temp_dir("expand");
+  FixtureOptions o;
+  o.demos = 1;
+  for (const char* n : {"c.hdf5", "a.hdf5", "b.h5"}) test::write_fixture(dir + "/" + n, o);
+  std::ofstream(dir + "/notes.txt") << "not data";
+  const auto files = expand_data_paths({dir});
+  ASSERT_EQ(files.size(), 3u);
+  EXPECT_EQ(std::filesystem::path(files[0]).filename(), "a.hdf5");
+  EXPECT_EQ(std::filesystem::path(files[1]).filename(), "b.h5");
+  EXPECT_EQ(std::filesystem::path(files[2]).filename(), "c.hdf5");
+  EXPECT_EQ(expand_data_paths({dir + "/c.hdf5", dir + "/a.hdf5"}).size(), 2u);
+  EXPECT_NE(error_of([&] { expand_data_paths({dir + "/missing.hdf5"}); }).find("missing.hdf5"),
+            std::string::npos);
+  const std::string empty = test::temp_dir("expand_empty");
+  EXPECT_NE(error_of([&] { expand_data_paths({empty}); }).find("no *.hdf5"), std::string::npos);
+}
+
+// Each breakage gives an error naming the file, the demo where it applies, and the problem.
+TEST(Hdf5Demos, BadDataNamesFileDemoAndProblem) {
+  const std::string dir = test::temp_dir("bad");
+  const auto cfg = tiny();
+  struct Case {
+    const char* name;
+    FixtureOptions opts;
+    const char* expect;
+  };
+  std::vector<Case> cases;
+  {
+    FixtureOptions o;
+    o.drop_key = "obs/eye_in_hand_rgb";
+    cases.push_back({"no_camera", o, "missing dataset 'obs/eye_in_hand_rgb'"});
+  }
+  {
+    FixtureOptions o;
+    o.drop_key = "actions";
+    cases.push_back({"no_actions", o, "missing dataset 'actions'"});
+  }
+  {
+    FixtureOptions o;
+    o.drop_key = "obs/gripper_states";
+    cases.push_back({"no_gripper", o, "missing dataset 'obs/gripper_states'"});
+  }
+  {
+    FixtureOptions o;
+    o.nan_action_step = 5;
+    cases.push_back({"nan", o, "'actions' has a non-finite value at step 5, column 3"});
+  }
+  {
+    FixtureOptions o;
+    o.image_size = 32;
+    cases.push_back({"size", o, "32x32 images but the config's image_size is 64"});
+  }
+  {
+    FixtureOptions o;
+    o.short_key_steps = 12;
+    cases.push_back({"short", o, "'obs/joint_states' has 12 steps but actions has 20"});
+  }
+  for (const auto& c : cases) {
+    const std::string path = dir + "/" + c.name + ".hdf5";
+    test::write_fixture(path, c.opts);
+    const std::string msg = error_of([&] { read_demo_file(path, DataOptions{}, &cfg); });
+    EXPECT_NE(msg.find(path + ":demo_0"), std::string::npos) << c.name << ": " << msg;
+    EXPECT_NE(msg.find(c.expect), std::string::npos) << c.name << ": " << msg;
+  }
+}
+
+TEST(Hdf5Demos, TruncatedOrForeignFiles) {
+  const std::string dir = test::temp_dir("truncated");
+  const std::string good = dir + "/good.hdf5";
+  test::write_fixture(good);
+  const auto size = std::filesystem::file_size(good);
+  for (double frac : {0.5, 0.9, 0.999}) {
+    const std::string cut = dir + "/cut.hdf5";
+    std::filesystem::copy_file(good, cut, std::filesystem::copy_options::overwrite_existing);
+    std::filesystem::resize_file(cut, static_cast<uintmax_t>(size * frac));
+    const std::string msg = error_of([&] { read_demo_file(cut, DataOptions{}); });
+    EXPECT_NE(msg.find(cut), std::string::npos) << frac << ": " << msg;
+  }
+  std::ofstream(dir + "/text.hdf5") << "this is not HDF5";
+  EXPECT_NE(
+      error_of([&] { read_demo_file(dir + "/text.hdf5", DataOptions{}); }).find("not an HDF5 file"),
+      std::string::npos);
+}
+
+TEST(Hdf5Demos, MissingInstructionGroupOrDemos) {
+  const std::string dir = test::temp_dir("noinstr");
+  FixtureOptions o;
+  o.has_instruction = false;
+  test::write_fixture(dir + "/noinstr.hdf5", o);
+  const std::string msg = error_of([&] { read_demo_file(dir + "/noinstr.hdf5", DataOptions{}); });
+  EXPECT_NE(msg.find("noinstr.hdf5:demo_0"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("no language instruction"), std::string::npos) << msg;
+
+  hid_t f = H5Fcreate((dir + "/nodata.hdf5").c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  H5Fclose(f);
+  EXPECT_NE(error_of([&] {
+              read_demo_file(dir + "/nodata.hdf5", DataOptions{});
+            }).find("missing group 'data'"),
+            std::string::npos);
+  f = H5Fcreate((dir + "/nodemos.hdf5").c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  H5Gclose(H5Gcreate2(f, "data", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+  H5Fclose(f);
+  EXPECT_NE(error_of([&] {
+              read_demo_file(dir + "/nodemos.hdf5", DataOptions{});
+            }).find("no demo_<i> groups"),
+            std::string::npos);
+}
+
+TEST(Hdf5Demos, CameraCountMustFitConfig) {
+  const std::string dir = test::temp_dir("views");
+  test::write_fixture(dir + "/ok.hdf5");
+  const auto cfg = tiny();
+  DataOptions three;
+  three.view_keys = {"agentview_rgb", "eye_in_hand_rgb", "agentview_rgb"};
+  EXPECT_NE(error_of([&] { read_demo_file(dir + "/ok.hdf5", three, &cfg); }).find("3 camera keys"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace smodp::trainer

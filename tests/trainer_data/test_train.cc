@@ -1,0 +1,244 @@
+// The training loop end to end with the real TrainModel: outputs, freezing, the time limit,
+// and a real `smodp train` subprocess killed with SIGKILL and resumed.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "fixture.h"
+#include "smodp/models/checkpoint.h"
+#include "smodp/models/config_json.h"
+#include "smodp/trainer/sampler.h"
+#include "smodp/trainer/train.h"
+#include "smodp/trainer/train_state.h"
+
+namespace smodp::trainer {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Data {
+  std::string dir, hdf5, annotations;
+};
+
+Data make_data(const std::string& name) {
+  Data d;
+  d.dir = test::temp_dir(name);
+  d.hdf5 = d.dir + "/stack_cups_demo.hdf5";
+  test::FixtureOptions o;
+  test::write_fixture(d.hdf5, o);
+  d.annotations = d.dir + "/annotations.json";
+  std::ofstream(d.annotations) << test::fixture_annotations("stack_cups_demo", o);
+  return d;
+}
+
+TrainOptions options(const Data& d, const std::string& out) {
+  TrainOptions o;
+  o.config = "tiny";
+  o.data = {d.dir};
+  o.annotations = d.annotations;
+  o.out_dir = out;
+  o.steps = 6;
+  o.batch = 4;
+  o.lr = 1e-3;
+  o.seed = 9;
+  o.threads = 2;
+  o.progress = false;
+  return o;
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// losses.csv without the wall-time column.
+std::vector<std::string> loss_rows(const std::string& path) {
+  std::vector<std::string> rows;
+  std::istringstream in(slurp(path));
+  std::string line;
+  while (std::getline(in, line)) rows.push_back(line.substr(0, line.rfind(',')));
+  return rows;
+}
+
+TEST(Train, WritesCheckpointsLogAndTables) {
+  const Data d = make_data("train_outputs");
+  const std::string out = d.dir + "/run";
+  TrainOptions o = options(d, out);
+  o.steps = 40;
+  const TrainSummary s = train(o);
+  EXPECT_TRUE(s.completed);
+  EXPECT_EQ(s.end_step, 40);
+  const auto cfg = models::load_config("tiny");
+  EXPECT_EQ(s.total_parameters, models::parameter_count(cfg));
+  EXPECT_EQ(s.trainable_parameters, s.total_parameters);
+
+  const auto rows = loss_rows(out + "/losses.csv");
+  ASSERT_EQ(rows.size(), 41u);
+  EXPECT_EQ(rows[0], "step,total,diff,lb,inter,intra,lr");
+  const auto log = [&] {
+    std::vector<double> diff;
+    std::istringstream in(slurp(out + "/losses.csv"));
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      long long k;
+      double total, df;
+      std::sscanf(line.c_str(), "%lld,%lf,%lf", &k, &total, &df);
+      diff.push_back(df);
+    }
+    return diff;
+  }();
+  double first = 0, last = 0;
+  for (int i = 0; i < 10; ++i) first += log[i], last += log[30 + i];
+  EXPECT_LT(last, first) << "the diffusion loss should fall over 40 steps at lr 1e-3";
+
+  // The exported model: EMA weights, the data's statistics, readable as a checkpoint.
+  const auto model = models::read_checkpoint(out + "/" + kModelFile, &cfg);
+  EXPECT_EQ(model.metadata.at("smodp.weights"), "ema");
+  EXPECT_EQ(model.metadata.at("smodp.step"), "40");
+  auto demos = read_demos(expand_data_paths({d.dir}), DataOptions{}, &cfg);
+  const auto set =
+      build_training_set(demos, AnnotationSet::load(d.annotations), EmbeddingTable(cfg.text_dim));
+  const NormStats st = compute_stats(set);
+  EXPECT_EQ(model.tensors.at("norm.action_min"), st.action_min);
+  EXPECT_EQ(model.tensors.at("norm.proprio_mean"), st.proprio_mean);
+  const auto raw = models::read_checkpoint(out + "/" + kCheckpointFile, &cfg);
+  EXPECT_NE(raw.tensors.at("head.out.weight"), model.tensors.at("head.out.weight"));
+  // Task and skill tables for the converter.
+  EXPECT_NE(slurp(out + "/tasks.json").find("\"name\":\"stack_cups_demo\""), std::string::npos);
+  EXPECT_NE(slurp(out + "/skills.json").find("\"label\":\"place red cup on plate\""),
+            std::string::npos);
+  EXPECT_TRUE(fs::exists(out + "/loss_curve.png"));
+}
+
+TEST(Train, FreezeExpertsKeepsEverythingButSkillAndRouter) {
+  const Data d = make_data("train_freeze");
+  TrainOptions base = options(d, d.dir + "/base");
+  base.steps = 2;
+  train(base);
+  TrainOptions ft = options(d, d.dir + "/ft");
+  ft.steps = 3;
+  ft.freeze = FreezeMode::kExperts;
+  ft.init_from = d.dir + "/base/" + kCheckpointFile;
+  const TrainSummary s = train(ft);
+  EXPECT_LT(s.trainable_parameters, s.total_parameters);
+  const auto cfg = models::load_config("tiny");
+  const auto before = models::read_checkpoint(ft.init_from, &cfg);
+  const auto after = models::read_checkpoint(d.dir + "/ft/" + kCheckpointFile, &cfg);
+  for (const auto& spec : models::tensor_list(cfg)) {
+    const bool same = before.tensors.at(spec.name) == after.tensors.at(spec.name);
+    if (is_trainable(spec, FreezeMode::kExperts))
+      EXPECT_FALSE(same) << spec.name << " should train";
+    else
+      EXPECT_TRUE(same) << spec.name << " should stay frozen (statistics included)";
+  }
+}
+
+TEST(Train, TimeLimitStopsAndSavesThenResumes) {
+  const Data d = make_data("train_time");
+  TrainOptions o = options(d, d.dir + "/run");
+  o.time_limit_s = 1e-9;
+  const TrainSummary s = train(o);
+  EXPECT_FALSE(s.completed);
+  EXPECT_LT(s.end_step, o.steps);
+  EXPECT_TRUE(has_train_state(o.out_dir));
+  o.time_limit_s = 0;
+  o.resume = true;
+  const TrainSummary r = train(o);
+  EXPECT_EQ(r.start_step, s.end_step);
+  EXPECT_TRUE(r.completed);
+  // Resuming with another seed would silently change the run: refused.
+  o.seed = 10;
+  EXPECT_THROW(train(o), std::runtime_error);
+}
+
+#ifdef SMODP_CLI
+int64_t saved_step(const std::string& dir) {
+  try {
+    const auto f = models::SafeTensorsFile::read(dir + "/" + kOptimizerFile);
+    return std::stoll(f.metadata().at("smodp.step"));
+  } catch (const std::exception&) {
+    return -1;
+  }
+}
+
+pid_t spawn(const std::vector<std::string>& args) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+int wait_exit(pid_t pid) {
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST(Train, KilledRunResumesToTheSameLosses) {
+  const Data d = make_data("train_kill");
+  const std::string steps = "24";
+  auto args = [&](const std::string& out) {
+    return std::vector<std::string>{
+        SMODP_CLI,     "train",   "--config",     "tiny",    "--data",    d.hdf5, "--annotations",
+        d.annotations, "--steps", steps,          "--batch", "4",         "--lr", "1e-3",
+        "--seed",      "3",       "--save-every", "4",       "--threads", "2",    "--out",
+        out,           "-q"};
+  };
+  const std::string straight = d.dir + "/straight", killed = d.dir + "/killed";
+  ASSERT_EQ(wait_exit(spawn(args(straight))), 0);
+
+  const pid_t pid = spawn(args(killed));
+  // Kill as soon as a mid-run checkpoint exists, so the run dies between checkpoints.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  int64_t at = -1;
+  while (std::chrono::steady_clock::now() < deadline) {
+    at = saved_step(killed);
+    if (at >= 4) break;
+    std::this_thread::sleep_for(std::chrono::microseconds(500));
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, WNOHANG), 0) << "the run finished before it could be killed";
+  kill(pid, SIGKILL);
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  const int64_t left_at = saved_step(killed);
+  ASSERT_GE(left_at, 4);
+  ASSERT_LT(left_at, 24);
+
+  auto resume = args(killed);
+  resume.push_back("--resume");
+  ASSERT_EQ(wait_exit(spawn(resume)), 0);
+  const auto a = loss_rows(straight + "/losses.csv");
+  const auto b = loss_rows(killed + "/losses.csv");
+  ASSERT_EQ(a.size(), 25u);
+  EXPECT_EQ(a, b);
+  // Same weights, moments and EMA: the exported models are byte-identical.
+  EXPECT_EQ(slurp(straight + "/" + kModelFile), slurp(killed + "/" + kModelFile));
+  EXPECT_EQ(slurp(straight + "/" + kCheckpointFile), slurp(killed + "/" + kCheckpointFile));
+
+#ifdef SMODP_HAVE_CONVERTER
+  // The result deploys: smodp convert accepts the exported model with its tables.
+  ASSERT_EQ(wait_exit(spawn({SMODP_CLI, "convert", killed + "/" + kModelFile, "--tasks",
+                             killed + "/tasks.json", "--skills", killed + "/skills.json", "-o",
+                             killed + "/policy.smodp"})),
+            0);
+  EXPECT_GT(fs::file_size(killed + "/policy.smodp"), 0u);
+#endif
+}
+#endif  // SMODP_CLI
+
+}  // namespace
+}  // namespace smodp::trainer
