@@ -2,6 +2,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "exec_simd.h"
 #include "executor.h"
 #include "kernels/kernels.h"
 
@@ -140,7 +141,7 @@ void layer_norm(const float* x, int rows, int dim, const float* gamma, const flo
 }
 
 void gelu_inplace(float* x, int n) {
-  for (int i = 0; i < n; ++i) x[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));
+  gelu(x, n);
 }
 
 void softmax_inplace(float* x, int n) {

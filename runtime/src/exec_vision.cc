@@ -2,7 +2,7 @@
 #include <cmath>
 #include <cstring>
 
-#include "exec_conv.h"
+#include "exec_simd.h"
 #include "executor.h"
 #include "smodp/models/normalize.h"
 

@@ -41,7 +41,7 @@ struct TensorIndex {
 struct Buffers {
   TensorRef* refs;
   float *image, *fmap_a, *fmap_b, *fmap_c, *cells;
-  float *conv_pad, *conv_flat;  // convolution scratch (exec_conv.h)
+  float *conv_pad, *conv_flat;  // convolution scratch (exec_simd.h)
   float *ctx, *skill_norm, *skill_kv, *skill_vec, *cond, *temb;
   float *h, *x, *y, *q, *attn, *scores, *kv;
   float *router_hidden, *router_logits, *gates;

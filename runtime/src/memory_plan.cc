@@ -4,7 +4,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "exec_conv.h"
+#include "exec_simd.h"
 #include "smodp/models/tensors.h"
 
 namespace smodp::runtime {

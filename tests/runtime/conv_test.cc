@@ -8,7 +8,7 @@
 #include <cstring>
 #include <vector>
 
-#include "exec_conv.h"
+#include "exec_simd.h"
 #include "smodp/models/diffusion.h"
 
 namespace smodp::runtime::exec {
@@ -128,6 +128,30 @@ TEST(AddRelu, AddsAndClampsOnEveryPath) {
     auto got = y;
     add_relu(p, got.data(), t.data(), 37);
     for (int i = 0; i < 37; ++i) EXPECT_EQ(got[i], std::max(y[i] + t[i], 0.0f)) << to_string(p);
+  }
+}
+
+TEST(Gelu, MatchesTheExactErfFormToFloatPrecision) {
+  std::vector<float> x;
+  for (int i = -4000; i <= 4000; ++i) x.push_back(i * 0.003f);  // the dense middle
+  for (float v : {-40.0f, -12.8f, -9.0f, -7.1f, -5.0f, 5.0f, 7.3f, 12.7f, 40.0f, 1e-30f, -1e-30f,
+                  0.0f, -0.0f, 1e-6f})
+    x.push_back(v);
+  // 8015 values: a tail of 3 past the 4-lane groups.
+  ASSERT_NE(x.size() % 4, 0u);
+  auto got = x;
+  gelu(got.data(), static_cast<long>(got.size()));
+  for (size_t i = 0; i < x.size(); ++i) {
+    const double v = x[i];
+    const double want = 0.5 * v * std::erfc(-v / std::sqrt(2.0));  // 1 + erf, no cancellation
+    // Within a few float ulps of the exact value; past the cutoff (x < -12.7) GELU is below 2e-36.
+    EXPECT_LE(std::fabs(got[i] - want), 4e-7 * std::fabs(want) + 2e-36) << "x = " << v;
+  }
+  // Odd lengths run the tail through the same lanes: element by element equals batched.
+  for (size_t i = 0; i < x.size(); i += 997) {
+    float one = x[i];
+    gelu(&one, 1);
+    EXPECT_EQ(0, std::memcmp(&one, &got[i], 4)) << "x = " << x[i];
   }
 }
 

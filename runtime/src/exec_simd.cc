@@ -1,9 +1,9 @@
-// Convolution, GroupNorm and residual join of the vision encoder (see exec_conv.h for the
+// Convolution, GroupNorm and residual join of the vision encoder (see exec_simd.h for the
 // order every path follows). The SIMD code is written once with GCC/Clang vector types and
 // compiled per target: lanes never interact, so each clone performs exactly the scalar
 // sequence of IEEE operations per element (the runtime is built with -ffp-contract=off, so
 // no multiply-add is fused).
-#include "exec_conv.h"
+#include "exec_simd.h"
 
 #include <cmath>
 #include <cstring>
@@ -23,8 +23,9 @@ typedef float F4 __attribute__((vector_size(16)));
 typedef float F8 __attribute__((vector_size(32)));
 typedef float F16 __attribute__((vector_size(64)));
 typedef double D4 __attribute__((vector_size(32)));
+typedef long long I4 __attribute__((vector_size(32)));
 
-// Zero-padded copy of `in` in the layout of exec_conv.h; the slack after each channel's data
+// Zero-padded copy of `in` in the layout of exec_simd.h; the slack after each channel's data
 // is zeroed too, so the dropped columns read defined values.
 void prepare(const float* in, int cin, int side, int stride, const ConvGeometry& g, float* pad) {
   for (int ci = 0; ci < cin; ++ci) {
@@ -73,7 +74,7 @@ struct ConvArgs {
   float* flat;
 };
 
-// The reference: one output at a time, the order of exec_conv.h written out.
+// The reference: one output at a time, the order of exec_simd.h written out.
 void conv_scalar(const ConvArgs& a, float* out) {
   const ConvGeometry& g = *a.g;
   const int os = g.out_side;
@@ -95,7 +96,7 @@ void conv_scalar(const ConvArgs& a, float* out) {
 // conversions are lowered for that instruction set rather than element by element.
 namespace generic {
 using V = F8;
-#include "exec_conv_simd.inc"
+#include "exec_simd_body.inc"
 }  // namespace generic
 
 #if defined(__x86_64__)
@@ -107,7 +108,7 @@ using V = F8;
 #endif
 namespace avx2 {
 using V = F8;
-#include "exec_conv_simd.inc"
+#include "exec_simd_body.inc"
 }  // namespace avx2
 #if defined(__clang__)
 #pragma clang attribute pop
@@ -119,7 +120,7 @@ using V = F8;
 #endif
 namespace avx512 {
 using V = F16;
-#include "exec_conv_simd.inc"
+#include "exec_simd_body.inc"
 }  // namespace avx512
 #if defined(__clang__)
 #pragma clang attribute pop
@@ -184,6 +185,15 @@ void add_relu(KernelPath path, float* y, const float* t, long n) {
     default:
       return generic::add_relu(y, t, n);
   }
+}
+
+void gelu(float* x, long n) {
+#if defined(__x86_64__)
+  // Every clone gives the same bits, so the CPU rather than the kernel path picks one.
+  if (__builtin_cpu_supports("avx512f")) return avx512::gelu(x, n);
+  if (__builtin_cpu_supports("avx2")) return avx2::gelu(x, n);
+#endif
+  generic::gelu(x, n);
 }
 
 }  // namespace smodp::runtime::exec
