@@ -234,11 +234,8 @@ TrainSummary train(const TrainOptions& o) {
   if (stopped)
     std::fprintf(stderr, "train: stopped at step %lld (%s); continue with --resume\n",
                  static_cast<long long>(st.step), g_stop ? "signal" : "time limit");
-  std::fprintf(stderr,
-               "train: wrote %s/{%s,%s,%s,losses.csv,tasks.json,skills.json}; deploy with "
-               "smodp convert %s/%s --tasks %s/tasks.json --skills %s/skills.json -o M.smodp\n",
-               o.out_dir.c_str(), kModelFile, kCheckpointFile, kOptimizerFile, o.out_dir.c_str(),
-               kModelFile, o.out_dir.c_str(), o.out_dir.c_str());
+  std::fprintf(stderr, "train: wrote %s (%s for smodp convert, with tasks.json and skills.json)\n",
+               o.out_dir.c_str(), kModelFile);
   return sum;
 }
 
