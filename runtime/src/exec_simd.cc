@@ -23,7 +23,9 @@ typedef float F4 __attribute__((vector_size(16)));
 typedef float F8 __attribute__((vector_size(32)));
 typedef float F16 __attribute__((vector_size(64)));
 typedef double D4 __attribute__((vector_size(32)));
+typedef double D8 __attribute__((vector_size(64)));
 typedef long long I4 __attribute__((vector_size(32)));
+typedef long long I8 __attribute__((vector_size(64)));
 
 // Zero-padded copy of `in` in the layout of exec_simd.h; the slack after each channel's data
 // is zeroed too, so the dropped columns read defined values.
@@ -96,6 +98,9 @@ void conv_scalar(const ConvArgs& a, float* out) {
 // conversions are lowered for that instruction set rather than element by element.
 namespace generic {
 using V = F8;
+using DV = D4;
+using FV = F4;
+using IV = I4;
 #include "exec_simd_body.inc"
 }  // namespace generic
 
@@ -108,6 +113,9 @@ using V = F8;
 #endif
 namespace avx2 {
 using V = F8;
+using DV = D4;
+using FV = F4;
+using IV = I4;
 #include "exec_simd_body.inc"
 }  // namespace avx2
 #if defined(__clang__)
@@ -120,6 +128,9 @@ using V = F8;
 #endif
 namespace avx512 {
 using V = F16;
+using DV = D8;
+using FV = F8;
+using IV = I8;
 #include "exec_simd_body.inc"
 }  // namespace avx512
 #if defined(__clang__)

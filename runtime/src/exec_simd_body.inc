@@ -139,56 +139,74 @@ void add_relu(float* y, const float* t, long n) {
   }
 }
 
-// GELU on 4 lanes in double (exec_simd.h): 1 + erf(z) = 2 - erfc(|z|) for z >= 0 and
-// erfc(|z|) below, erfc(a) = t exp(-a^2 + P(t)), t = 1 / (1 + a / 2), zero past a = 9.
-inline D4 exp_lanes(D4 y) {
-  const D4 magic = splat_d(0x1.8p52);
-  const D4 m = y * splat_d(1.4426950408889634) + magic;  // round(y / ln 2) in the low bits
-  const D4 k = m - magic;
-  const D4 r = (y - k * splat_d(0x1.62e42fefa39efp-1)) - k * splat_d(0x1.abc9e3b39803fp-56);
-  // e^r, |r| <= ln(2) / 2: Taylor to degree 12 (remainder below 1e-16 relative).
-  D4 p = splat_d(1.0 / 479001600.0);
-  const double inv_fact[] = {1.0 / 39916800.0, 1.0 / 3628800.0, 1.0 / 362880.0, 1.0 / 40320.0,
-                             1.0 / 5040.0,     1.0 / 720.0,     1.0 / 120.0,    1.0 / 24.0,
-                             1.0 / 6.0,        0.5,             1.0,            1.0};
-  for (double f : inv_fact) p = p * r + splat_d(f);
-  I4 bits, mb, magic_bits;
-  std::memcpy(&bits, &p, sizeof(D4));
-  std::memcpy(&mb, &m, sizeof(D4));
-  std::memcpy(&magic_bits, &magic, sizeof(D4));
+// GELU in double lanes (exec_simd.h): 1 + erf(z) = 2 - erfc(|z|) for z >= 0 and erfc(|z|)
+// below, erfc(a) = t exp(-a^2 + P(t)), t = 1 / (1 + a / 2), zero past a = 9. Two groups of
+// lanes go through every step together: each step is a long dependent chain, and the second
+// group fills its latency.
+inline DV splat_dv(double s) { return s - DV{}; }
+
+inline DV exp_lanes(DV y) {
+  const DV magic = splat_dv(0x1.8p52);
+  const DV m = y * splat_dv(1.4426950408889634) + magic;  // round(y / ln 2) in the low bits
+  const DV k = m - magic;
+  const DV r = (y - k * splat_dv(0x1.62e42fefa39efp-1)) - k * splat_dv(0x1.abc9e3b39803fp-56);
+  // e^r, |r| <= ln(2) / 2: Taylor to degree 10 (remainder below 2e-12 relative).
+  DV p = splat_dv(1.0 / 3628800.0);
+  const double inv_fact[] = {1.0 / 362880.0, 1.0 / 40320.0, 1.0 / 5040.0, 1.0 / 720.0,
+                             1.0 / 120.0,    1.0 / 24.0,    1.0 / 6.0,    0.5,
+                             1.0,            1.0};
+  for (double f : inv_fact) p = p * r + splat_dv(f);
+  IV bits, mb, magic_bits;
+  std::memcpy(&bits, &p, sizeof(DV));
+  std::memcpy(&mb, &m, sizeof(DV));
+  std::memcpy(&magic_bits, &magic, sizeof(DV));
   bits += (mb - magic_bits) << 52;  // times 2^k; k >= -130 here, so the result stays normal
-  D4 out;
-  std::memcpy(&out, &bits, sizeof(D4));
+  DV out;
+  std::memcpy(&out, &bits, sizeof(DV));
   return out;
 }
 
-inline D4 gelu_lanes(D4 x) {
+inline DV gelu_lanes(DV x) {
   static const double kErfcPoly[] = {-0.1537000872750298, 1.043652505016995,  -2.979385588650514,
                                      4.534325792665271,   -3.845540095101487, 1.861074753303009,
                                      -0.7976842448982935, 0.2507518439545295, 0.3499409078880062,
                                      1.0021574802675877,  -1.2655932661188916};
-  const D4 z = x * splat_d(0.70710678118654752440);
-  const D4 a = z < splat_d(0.0) ? -z : z;
-  const D4 t = splat_d(1.0) / (splat_d(1.0) + splat_d(0.5) * a);
-  D4 p = splat_d(kErfcPoly[0]);
-  for (int i = 1; i < 11; ++i) p = p * t + splat_d(kErfcPoly[i]);
-  D4 erfc = t * exp_lanes(p - a * a);
-  erfc = a > splat_d(9.0) ? splat_d(0.0) : erfc;
-  const D4 one_plus_erf = z < splat_d(0.0) ? erfc : splat_d(2.0) - erfc;
-  return splat_d(0.5) * x * one_plus_erf;
+  const DV z = x * splat_dv(0.70710678118654752440);
+  const DV a = z < splat_dv(0.0) ? -z : z;
+  const DV t = splat_dv(1.0) / (splat_dv(1.0) + splat_dv(0.5) * a);
+  DV p = splat_dv(kErfcPoly[0]);
+  for (int i = 1; i < 11; ++i) p = p * t + splat_dv(kErfcPoly[i]);
+  DV erfc = t * exp_lanes(p - a * a);
+  erfc = a > splat_dv(9.0) ? splat_dv(0.0) : erfc;
+  const DV one_plus_erf = z < splat_dv(0.0) ? erfc : splat_dv(2.0) - erfc;
+  return splat_dv(0.5) * x * one_plus_erf;
+}
+
+inline DV widen_dv(const float* p) {
+  FV v;
+  std::memcpy(&v, p, sizeof(FV));
+  return __builtin_convertvector(v, DV);
+}
+
+inline void narrow_dv(float* p, DV v) {
+  const FV f = __builtin_convertvector(v, FV);
+  std::memcpy(p, &f, sizeof(FV));
 }
 
 void gelu(float* x, long n) {
+  constexpr int DL = static_cast<int>(sizeof(DV) / sizeof(double));
   long i = 0;
-  for (; i + 4 <= n; i += 4) {
-    const D4 g = gelu_lanes(widen(x + i));
-    const F4 f = __builtin_convertvector(g, F4);
-    std::memcpy(x + i, &f, sizeof(F4));
+  for (; i + 2 * DL <= n; i += 2 * DL) {
+    const DV g0 = gelu_lanes(widen_dv(x + i));
+    const DV g1 = gelu_lanes(widen_dv(x + i + DL));
+    narrow_dv(x + i, g0);
+    narrow_dv(x + i + DL, g1);
   }
-  if (i < n) {  // the tail through the same lanes, zero-padded
-    float tail[4] = {0.0f, 0.0f, 0.0f, 0.0f};
-    for (long j = i; j < n; ++j) tail[j - i] = x[j];
-    const F4 f = __builtin_convertvector(gelu_lanes(widen(tail)), F4);
-    for (long j = i; j < n; ++j) x[j] = f[j - i];
+  for (; i < n; i += DL) {  // the rest through the same lanes, zero-padded
+    float tail[DL] = {};
+    const long m = n - i < DL ? n - i : DL;
+    for (long j = 0; j < m; ++j) tail[j] = x[i + j];
+    narrow_dv(tail, gelu_lanes(widen_dv(tail)));
+    for (long j = 0; j < m; ++j) x[i + j] = tail[j];
   }
 }
