@@ -67,6 +67,7 @@ bool Buffers::bind(const MemoryPlan& plan, uint8_t* arena) {
   skill_vec = f("skill.vec");
   cond = f("cond.vec");
   temb = f("diff.temb");
+  tau = f("diff.tau");
   h = f("seq.h");
   x = f("seq.x");
   y = f("seq.y");

@@ -43,6 +43,7 @@ struct Buffers {
   float *image, *fmap_a, *fmap_b, *fmap_c, *cells;
   float *conv_pad, *conv_flat;  // convolution scratch (exec_simd.h)
   float *ctx, *skill_norm, *skill_kv, *skill_vec, *cond, *temb;
+  float* tau;  // infer_steps x D: tau(s) of each DDIM timestep, filled by Policy::create
   float *h, *x, *y, *q, *attn, *scores, *kv;
   float *router_hidden, *router_logits, *gates;
   int32_t* tokens;

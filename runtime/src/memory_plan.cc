@@ -93,6 +93,8 @@ Status plan_memory(const models::ModelConfig& c, MemoryPlan* out) {
   // Conditioning c, h_skill and the step embedding (sinusoid, hidden, tau).
   p.floats("cond.vec", 2 * D);
   p.floats("diff.temb", 3 * D);
+  // tau(s) of every inference timestep, computed once when the policy is created.
+  p.floats("diff.tau", static_cast<uint64_t>(c.infer_steps) * D);
   // Transformer activations for the whole sequence.
   p.floats("seq.h", T * D);
   p.floats("seq.x", T * D);

@@ -156,6 +156,16 @@ Status Policy::init(const PolicyWeights& w, void* arena, size_t arena_bytes,
   int steps[models::kMaxTrainSteps];
   models::ddim_timesteps(c, steps);
   for (int i = 0; i < c.infer_steps; ++i) b.steps[i] = steps[i];
+  {
+    // tau(s) depends only on the timestep, so the step MLP runs here rather than in act().
+    const exec::TensorIndex ix(c);
+    exec::Exec e{c, ix, b.refs, resolve_kernel_path(o.kernel), o, b};
+    for (int i = 0; i < c.infer_steps; ++i) {
+      e.step_embedding(steps[i]);
+      std::memcpy(b.tau + static_cast<long>(i) * c.d_model, b.temb + 2 * c.d_model,
+                  sizeof(float) * c.d_model);
+    }
+  }
 
   cfg_ = c;
   plan_ = plan;
@@ -254,13 +264,12 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   if (prof) exec::lap(prof, ProfOp::kSampler, -1, -1, 0, t);
   const int ratio = c.train_steps / c.infer_steps;
   const float* pos = e.f32(ix.act_pos);
-  const float* tau = b.temb + 2 * D;
   for (int i = 0; i < c.infer_steps; ++i) {
     const int ts = b.steps[i];
     e.step = i;
     uint64_t t_step = 0;
     if (prof) t_step = t = Profiler::now();
-    e.step_embedding(ts);
+    const float* tau = b.tau + static_cast<long>(i) * D;
     if (prof) t = exec::lap(prof, ProfOp::kStepEmbed, i, -1, 0, t);
     if (c.routing == models::RoutingMode::kNoise) e.route_chunk(tau, i);
     if (prof) t = Profiler::now();
