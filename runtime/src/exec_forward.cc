@@ -3,35 +3,17 @@
 #include <cmath>
 #include <cstring>
 
+#include "exec_simd.h"
 #include "executor.h"
 #include "smodp/models/diffusion.h"
 
 namespace smodp::runtime::exec {
 namespace {
 
-// One query row against key/value rows [0, ncols), per head: out_j = softmax(q_j K_j^T /
-// sqrt(d_h)) V_j. K and V rows are `dim` floats apart; `scores` holds ncols floats.
+// One query row against key/value rows [0, ncols), per head (exec_simd.h).
 void attend_row(const float* q, const float* K, const float* V, int ncols, int dim, int heads,
                 float* scores, float* out) {
-  const int dh = dim / heads;
-  const float scale = 1.0f / std::sqrt(static_cast<float>(dh));
-  for (int j = 0; j < heads; ++j) {
-    const float* qj = q + j * dh;
-    for (int t = 0; t < ncols; ++t) {
-      const float* kt = K + static_cast<long>(t) * dim + j * dh;
-      float s = 0.0f;
-      for (int d = 0; d < dh; ++d) s += qj[d] * kt[d];
-      scores[t] = s * scale;
-    }
-    softmax_inplace(scores, ncols);
-    float* oj = out + j * dh;
-    for (int d = 0; d < dh; ++d) oj[d] = 0.0f;
-    for (int t = 0; t < ncols; ++t) {
-      const float* vt = V + static_cast<long>(t) * dim + j * dh;
-      const float p = scores[t];
-      for (int d = 0; d < dh; ++d) oj[d] += p * vt[d];
-    }
-  }
+  attend(q, K, V, ncols, dim, heads, scores, out);
 }
 
 // Columns row `r` may attend to form a prefix [0, n) under every mask of §7.

@@ -8,6 +8,8 @@
 #include <cmath>
 #include <cstring>
 
+#include "executor.h"
+
 // Vector types pass by value only between functions of one clone, all internal to this file,
 // so the ABI note about them does not apply.
 #if defined(__clang__)
@@ -196,6 +198,16 @@ void add_relu(KernelPath path, float* y, const float* t, long n) {
     default:
       return generic::add_relu(y, t, n);
   }
+}
+
+void attend(const float* q, const float* K, const float* V, int ncols, int dim, int heads,
+            float* scores, float* out) {
+#if defined(__x86_64__)
+  if (__builtin_cpu_supports("avx512f"))
+    return avx512::attend(q, K, V, ncols, dim, heads, scores, out);
+  if (__builtin_cpu_supports("avx2")) return avx2::attend(q, K, V, ncols, dim, heads, scores, out);
+#endif
+  generic::attend(q, K, V, ncols, dim, heads, scores, out);
 }
 
 void gelu(float* x, long n) {

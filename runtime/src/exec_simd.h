@@ -106,4 +106,13 @@ void add_relu(KernelPath path, float* y, const float* t, long n);
 // [0, 9]; erfc is 0 beyond), then rounded to float. The same operations on every CPU.
 void gelu(float* x, long n);
 
+// One query row against key/value rows [0, ncols), `dim` floats apart, per head of
+// dh = dim / heads columns: out_j = softmax(q_j K_j^T / sqrt(dh)) V_j. Each dot product keeps
+// 8 partial sums (element d into sum d mod 8, increasing d), combined as
+// ((p0 + p4) + (p2 + p6)) + ((p1 + p5) + (p3 + p7)), then scaled; each output column sums
+// p_t v_t in increasing t from 0. Products are rounded before the add. `scores` holds ncols
+// floats. The same operations on every CPU.
+void attend(const float* q, const float* K, const float* V, int ncols, int dim, int heads,
+            float* scores, float* out);
+
 }  // namespace smodp::runtime::exec

@@ -11,12 +11,18 @@ inline V load(const float* p) {
   return v;
 }
 
-inline void store(float* p, V v) { std::memcpy(p, &v, sizeof(V)); }
+inline void store(float* p, V v) {
+  std::memcpy(p, &v, sizeof(V));
+}
 
 // s - 0 is s exactly (signed zeros too), so this is a plain broadcast.
-inline V splat(float s) { return s - V{}; }
+inline V splat(float s) {
+  return s - V{};
+}
 
-inline D4 splat_d(double s) { return s - D4{}; }
+inline D4 splat_d(double s) {
+  return s - D4{};
+}
 
 inline D4 widen(const float* p) {
   F4 v;
@@ -143,7 +149,9 @@ void add_relu(float* y, const float* t, long n) {
 // below, erfc(a) = t exp(-a^2 + P(t)), t = 1 / (1 + a / 2), zero past a = 9. Two groups of
 // lanes go through every step together: each step is a long dependent chain, and the second
 // group fills its latency.
-inline DV splat_dv(double s) { return s - DV{}; }
+inline DV splat_dv(double s) {
+  return s - DV{};
+}
 
 inline DV exp_lanes(DV y) {
   const DV magic = splat_dv(0x1.8p52);
@@ -152,9 +160,8 @@ inline DV exp_lanes(DV y) {
   const DV r = (y - k * splat_dv(0x1.62e42fefa39efp-1)) - k * splat_dv(0x1.abc9e3b39803fp-56);
   // e^r, |r| <= ln(2) / 2: Taylor to degree 10 (remainder below 2e-12 relative).
   DV p = splat_dv(1.0 / 3628800.0);
-  const double inv_fact[] = {1.0 / 362880.0, 1.0 / 40320.0, 1.0 / 5040.0, 1.0 / 720.0,
-                             1.0 / 120.0,    1.0 / 24.0,    1.0 / 6.0,    0.5,
-                             1.0,            1.0};
+  const double inv_fact[] = {1.0 / 362880.0, 1.0 / 40320.0, 1.0 / 5040.0, 1.0 / 720.0, 1.0 / 120.0,
+                             1.0 / 24.0,     1.0 / 6.0,     0.5,          1.0,         1.0};
   for (double f : inv_fact) p = p * r + splat_dv(f);
   IV bits, mb, magic_bits;
   std::memcpy(&bits, &p, sizeof(DV));
@@ -208,5 +215,47 @@ void gelu(float* x, long n) {
     for (long j = 0; j < m; ++j) tail[j] = x[i + j];
     narrow_dv(tail, gelu_lanes(widen_dv(tail)));
     for (long j = 0; j < m; ++j) x[i + j] = tail[j];
+  }
+}
+
+// One query row against key/value rows [0, ncols) per head (exec_simd.h). The dot products
+// keep 8 partial sums (one 8-lane vector, whatever the clone's width) so every clone shares
+// one order; the weighted sum of values is lane-parallel along the head's columns.
+void attend(const float* q, const float* K, const float* Vm, int ncols, int dim, int heads,
+            float* scores, float* out) {
+  const int dh = dim / heads;
+  const int body = dh & ~7;
+  const float scale = 1.0f / std::sqrt(static_cast<float>(dh));
+  for (int j = 0; j < heads; ++j) {
+    const float* qj = q + j * dh;
+    for (int t = 0; t < ncols; ++t) {
+      const float* kt = K + static_cast<long>(t) * dim + j * dh;
+      F8 acc = {0, 0, 0, 0, 0, 0, 0, 0};
+      for (int d = 0; d < body; d += 8) {
+        F8 a, b;
+        std::memcpy(&a, qj + d, sizeof(F8));
+        std::memcpy(&b, kt + d, sizeof(F8));
+        acc = acc + a * b;
+      }
+      float p[8];
+      std::memcpy(p, &acc, sizeof(F8));
+      for (int d = body; d < dh; ++d) p[d - body] = p[d - body] + qj[d] * kt[d];
+      scores[t] = (((p[0] + p[4]) + (p[2] + p[6])) + ((p[1] + p[5]) + (p[3] + p[7]))) * scale;
+    }
+    softmax_inplace(scores, ncols);
+    float* oj = out + j * dh;
+    int d = 0;
+    for (; d + L <= dh; d += L) {
+      V o = splat(0.0f);
+      for (int t = 0; t < ncols; ++t)
+        o = o + splat(scores[t]) * load(Vm + static_cast<long>(t) * dim + j * dh + d);
+      store(oj + d, o);
+    }
+    for (; d < dh; ++d) {
+      float o = 0.0f;
+      for (int t = 0; t < ncols; ++t)
+        o = o + scores[t] * Vm[static_cast<long>(t) * dim + j * dh + d];
+      oj[d] = o;
+    }
   }
 }

@@ -155,6 +155,34 @@ TEST(Gelu, MatchesTheExactErfFormToFloatPrecision) {
   }
 }
 
+TEST(Attend, IsSoftmaxAttentionPerHead) {
+  struct Case {
+    int ncols, dim, heads;
+  };
+  for (const Case& k : {Case{1, 64, 4}, Case{7, 20, 2}, Case{20, 256, 4}, Case{3, 24, 1}}) {
+    const auto q = values(5, k.dim), K = values(6, k.ncols * k.dim), V = values(7, k.ncols * k.dim);
+    std::vector<float> scores(k.ncols), out(k.dim);
+    attend(q.data(), K.data(), V.data(), k.ncols, k.dim, k.heads, scores.data(), out.data());
+    const int dh = k.dim / k.heads;
+    for (int j = 0; j < k.heads; ++j) {
+      std::vector<double> p(k.ncols);
+      double mx = -1e300, sum = 0;
+      for (int t = 0; t < k.ncols; ++t) {
+        double s = 0;
+        for (int d = 0; d < dh; ++d) s += double(q[j * dh + d]) * K[t * k.dim + j * dh + d];
+        p[t] = s / std::sqrt(double(dh));
+        mx = std::max(mx, p[t]);
+      }
+      for (double& v : p) sum += (v = std::exp(v - mx));
+      for (int d = 0; d < dh; ++d) {
+        double o = 0;
+        for (int t = 0; t < k.ncols; ++t) o += p[t] / sum * V[t * k.dim + j * dh + d];
+        EXPECT_NEAR(out[j * dh + d], o, 1e-6) << k.ncols << "/" << k.dim << "/" << k.heads;
+      }
+    }
+  }
+}
+
 TEST(ConvScratch, PlanCoversEveryConvolutionOfTheEncoder) {
   models::ModelConfig c;
   c.image_size = 64;
