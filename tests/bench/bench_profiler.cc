@@ -3,8 +3,8 @@
 // same machine state, and reports their ratio; the Off/On benchmarks give each alone.
 #include <benchmark/benchmark.h>
 
-#include <chrono>
 #include <cstdlib>
+#include <ctime>
 #include <map>
 #include <memory>
 #include <string>
@@ -98,21 +98,27 @@ void BM_On(benchmark::State& state, const std::string& config) {
   state.counters["events_dropped"] = static_cast<double>(b.prof.dropped_events());
 }
 
-// One iteration: a chunk off and the same chunk on, each timed; the ratio of their sums.
+// Thread CPU time: on a shared machine, wall time mostly measures the other processes.
+double cpu_seconds() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + t.tv_nsec * 1e-9;
+}
+
+// One iteration: the same chunk off and on (which goes first alternates), each timed in
+// thread CPU time; the ratio of their sums.
 void BM_ProfilerOverhead(benchmark::State& state, const std::string& config) {
   Bench& b = bench(config);
-  using Clock = std::chrono::steady_clock;
   double off_s = 0, on_s = 0;
   uint64_t i = 0;
   for (auto _ : state) {
     b.prof.clear();  // keeps every chunk's events in the log, as a profile run would
-    const auto t0 = Clock::now();
-    act(b.off, b.obs, i);
-    const auto t1 = Clock::now();
-    act(b.on, b.obs, i);
-    const auto t2 = Clock::now();
-    off_s += std::chrono::duration<double>(t1 - t0).count();
-    on_s += std::chrono::duration<double>(t2 - t1).count();
+    for (int k = 0; k < 2; ++k) {
+      const bool on = (k == 0) == (i % 2 == 0);
+      const double t0 = cpu_seconds();
+      act(on ? b.on : b.off, b.obs, i);
+      (on ? on_s : off_s) += cpu_seconds() - t0;
+    }
     ++i;
   }
   state.counters["off_ms"] = off_s / i * 1e3;

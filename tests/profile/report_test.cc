@@ -111,7 +111,7 @@ TEST(Report, MemoryAddsUp) {
   uint64_t described = 0;
   for (const auto& x : desc["modules"])
     if (x["module"] == "experts")
-      described = x["int8_bytes"].get<uint64_t>() + x["scale_bytes"].get<uint64_t>() +
+      described = x["int8_data_bytes"].get<uint64_t>() + x["scale_bytes"].get<uint64_t>() +
                   x["f32_bytes"].get<uint64_t>();
   EXPECT_EQ(experts, described);
   uint64_t sections = 0;

@@ -20,6 +20,9 @@
 #include "smodp/trainer/annotations.h"
 #include "smodp/trainer/data.h"
 #include "smodp/trainer/train.h"
+#if SMODP_HAVE_PROFILE
+#include "../profile/profile.h"
+#endif
 #endif
 
 namespace smodp::cli {
@@ -134,6 +137,27 @@ void expert_memory_table(const std::string& model) {
               v.arena_bytes() / 1048576.0);
 }
 
+#if SMODP_HAVE_PROFILE
+// Latency and activation frequency per expert, from the profiler over held-out demonstrations.
+void expert_profile_table(const std::string& model, const std::string& data,
+                          const std::string& annotations) {
+  profile::SessionOptions so;
+  so.model = model;
+  so.max_chunks = 200;
+  profile::Session s(so);
+  profile::run_demos(s, data, annotations, 4, 200);
+  const auto r = profile::build_report(s, s.arena_high_water());
+  std::printf("  %-6s %-7s %9s %9s %10s %10s %7s\n", "layer", "expert", "act.ctx", "act.act",
+              "us/call", "p99 us", "share");
+  for (const auto& x : r["experts"])
+    std::printf("  %-6d %-7d %9.3f %9.3f %10.1f %10.1f %6.1f%%\n", x["layer"].get<int>(),
+                x["expert"].get<int>(), x["activation"]["context"].get<double>(),
+                x["activation"]["action"].get<double>(), x["time_us"]["mean"].get<double>(),
+                x["time_us"]["p99"].get<double>(), 100 * x["chunk_share"].get<double>());
+  std::printf("  (smodp profile writes the full report, a trace and pictures)\n");
+}
+#endif
+
 int demo(const DemoOptions& o) {
   const auto t0 = Clock::now();
   namespace fs = std::filesystem;
@@ -206,6 +230,9 @@ int demo(const DemoOptions& o) {
 
   banner(6, n, "memory per expert (int8 model)");
   expert_memory_table(int8);
+#if SMODP_HAVE_PROFILE
+  expert_profile_table(int8, heldout, heldout + "/annotations.json");
+#endif
 
   const double minutes = std::chrono::duration<double>(Clock::now() - t0).count() / 60.0;
   std::printf("\n== summary\n");
