@@ -5,4 +5,5 @@ if(TARGET smodp_trainer_core)
   target_compile_definitions(trainer_parity_tool_test
                              PRIVATE SMODP_PARITY_TOOL="$<TARGET_FILE:smodp_trainer_parity>")
   add_dependencies(trainer_parity_tool_test smodp_trainer_parity)
+  smodp_add_test(trainer_runtime_test trainer_runtime_test.cc LIBS smodp_trainer_core smodp_runtime)
 endif()
