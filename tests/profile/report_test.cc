@@ -9,6 +9,7 @@
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
+#include <vector>
 
 #include "profile.h"
 #include "smodp/converter/convert.h"
@@ -158,6 +159,42 @@ TEST(Report, TraceAndPictures) {
   for (const char* f : {"heat.png", "timeline.png", "latency.png"})
     EXPECT_FALSE(cv::imread((dir / f).string()).empty()) << f;
   fs::remove_all(dir);
+}
+
+// The session's arena patterns must not change what the policy computes.
+TEST(Report, SessionChunkEqualsPlainPolicy) {
+  SessionOptions so;
+  so.model = forced_model_file();
+  Session s(so);
+  const auto& c = s.config();
+  const size_t px = static_cast<size_t>(c.image_size) * c.image_size * 3;
+  std::vector<std::vector<uint8_t>> images(c.n_views * c.n_frames, std::vector<uint8_t>(px));
+  std::vector<const uint8_t*> ptrs;
+  for (size_t i = 0; i < images.size(); ++i) {
+    for (size_t k = 0; k < px; ++k) images[i][k] = static_cast<uint8_t>((i * 31 + k * 7) & 0xff);
+    ptrs.push_back(images[i].data());
+  }
+  std::vector<float> proprio(c.proprio_dim, 0.2f);
+  runtime::Observation obs;
+  obs.images = ptrs.data();
+  obs.image_count = static_cast<int>(ptrs.size());
+  obs.image_width = obs.image_height = c.image_size;
+  obs.proprio = proprio.data();
+  obs.proprio_dim = c.proprio_dim;
+  const int n = c.horizon * c.action_dim;
+  std::vector<float> profiled;
+  for (int round = 0; round < 2; ++round) {  // also after the high-water replay
+    const auto& r = s.act(obs, runtime::Goal::task(1), 42, "test", 0, "");
+    profiled.assign(r.actions, r.actions + n);
+    if (round == 0) s.arena_high_water();
+  }
+  std::vector<uint8_t> arena_mem(s.view().arena_bytes() + 64);
+  void* arena = arena_mem.data() + (64 - reinterpret_cast<uintptr_t>(arena_mem.data()) % 64) % 64;
+  runtime::Policy plain;
+  ASSERT_TRUE(runtime::Policy::create(s.view(), arena, s.view().arena_bytes(), {}, &plain).ok());
+  runtime::ActResult r;
+  ASSERT_TRUE(plain.act(obs, runtime::Goal::task(1), 42, &r).ok());
+  for (int i = 0; i < n; ++i) EXPECT_EQ(profiled[i], r.actions[i]) << i;
 }
 
 TEST(Report, PearsonOfKnownSeries) {

@@ -33,8 +33,8 @@ struct ChunkRecord {
   std::vector<int32_t> experts;  // n_layers x top_k, the action chunk's experts
 };
 
-// A model mapped read-only, an arena filled with a pattern before the first chunk (for the
-// high-water marks) and a policy with the profiler attached.
+// A model mapped read-only, an arena filled with a pattern before the policy is created (for
+// the high-water marks) and a policy with the profiler attached.
 class Session {
  public:
   // Throws std::runtime_error with a clear message on any failure.

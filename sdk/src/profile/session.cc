@@ -17,15 +17,6 @@
 namespace smodp::profile {
 namespace {
 
-// Buffers Policy::create writes (the weight table, the schedule and the timesteps): a
-// pattern over them would destroy the policy, so their high-water mark is what create wrote.
-int64_t written_by_create(const std::string& name, const models::ModelConfig& c, int tensors) {
-  if (name == "weights.refs") return static_cast<int64_t>(tensors * sizeof(runtime::TensorRef));
-  if (name == "diff.abar") return static_cast<int64_t>(c.train_steps) * 8;
-  if (name == "diff.steps") return static_cast<int64_t>(c.infer_steps) * 4;
-  return -1;
-}
-
 void fail(const std::string& what, const runtime::Status& s) {
   throw std::runtime_error(what + ": " + runtime::to_string(s.code) + ": " + s.message);
 }
@@ -59,9 +50,11 @@ Session::Session(const SessionOptions& o) : opts_(o) {
     throw std::runtime_error("unknown kernel path '" + o.kernel + "'");
   po.dense_experts = o.dense_experts;
   po.profiler = &prof_;
+  // The pattern goes under everything, before create: what create writes (the weight table,
+  // the schedule, precomputed embeddings) counts as touched like what act() writes.
+  fill_pattern(0xA5);
   s = runtime::Policy::create(view_, arena_, view_.arena_bytes(), po, &policy_);
   if (!s.ok()) fail(o.model, s);
-  fill_pattern(0xA5);
 }
 
 Session::~Session() {
@@ -74,12 +67,7 @@ int Session::find_task(const std::string& name) const {
 }
 
 void Session::fill_pattern(uint8_t pattern) {
-  const auto& plan = view_.plan();
-  for (int i = 0; i < plan.count; ++i) {
-    const auto& b = plan.buffers[i];
-    if (written_by_create(b.name, config(), view_.tensor_count()) < 0)
-      std::memset(arena_ + b.offset, pattern, b.size);
-  }
+  std::memset(arena_, pattern, view_.arena_bytes());
 }
 
 std::vector<int64_t> Session::scan(uint8_t pattern) const {
@@ -87,11 +75,6 @@ std::vector<int64_t> Session::scan(uint8_t pattern) const {
   std::vector<int64_t> hw(plan.count, -1);
   for (int i = 0; i < plan.count; ++i) {
     const auto& b = plan.buffers[i];
-    const int64_t fixed = written_by_create(b.name, config(), view_.tensor_count());
-    if (fixed >= 0) {
-      hw[i] = fixed - 1;
-      continue;
-    }
     for (int64_t k = static_cast<int64_t>(b.size) - 1; k >= 0; --k)
       if (arena_[b.offset + k] != pattern) {
         hw[i] = k;
@@ -157,7 +140,8 @@ std::vector<int64_t> Session::arena_high_water() {
   std::vector<int64_t> hw = scan(0xA5);
   if (!have_first_) return hw;
   // Replay the first chunk over the second pattern with a policy of its own (no profiler, so
-  // the profile's totals stay those of the run); create rewrites the same table and schedule.
+  // the profile's totals stay those of the run); its create rewrites what the run's policy
+  // needs, with the same values.
   fill_pattern(0x5A);
   runtime::PolicyOptions po;
   runtime::parse_kernel_path(opts_.kernel.c_str(), &po.kernel);
