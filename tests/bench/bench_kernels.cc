@@ -39,6 +39,9 @@ void set_counters(benchmark::State& state, const Shape& s, size_t weight_bytes, 
   state.counters["MAC/s"] = benchmark::Counter(macs, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["B/s"] = benchmark::Counter(bytes, benchmark::Counter::kIsIterationInvariantRate,
                                              benchmark::Counter::OneK::kIs1024);
+  // Weight bytes alone, in 1e9 units: the figure to hold against the read-bandwidth floor.
+  state.counters["wGB/s"] = benchmark::Counter(double(weight_bytes) * 1e-9,
+                                               benchmark::Counter::kIsIterationInvariantRate);
 }
 
 void bm_linear_i8(benchmark::State& state, KernelPath path, Shape s, bool cold) {
