@@ -239,6 +239,15 @@ bool FakeRobot::wait_heartbeat(const std::string& state, const std::string& reas
   });
 }
 
+bool FakeRobot::wait_task(uint32_t id, double seconds) {
+  return poll_until(seconds, [&] {
+    bool got = false;
+    dds::take_each<smodp_msgs_msg_dds__Heartbeat_>(
+        hb_, [&](const auto& h) { got = got || h.task_id == id; });
+    return got;
+  });
+}
+
 bool FakeRobot::wait_diagnostic(const std::string& key, bool (*pred)(const std::string&),
                                 double seconds, std::string* value) {
   return poll_until(seconds, [&] {

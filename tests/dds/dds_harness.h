@@ -85,6 +85,8 @@ class FakeRobot {
   // Waits for a heartbeat whose state name is `state` (and whose reason contains `reason`).
   bool wait_heartbeat(const std::string& state, const std::string& reason, double seconds,
                       Heartbeat* out = nullptr);
+  // Waits for a heartbeat that reports task `id` (the node has taken the task).
+  bool wait_task(uint32_t id, double seconds);
   // Newest diagnostics key/values within `seconds`, waiting for `key` to satisfy `pred`.
   bool wait_diagnostic(const std::string& key, bool (*pred)(const std::string&), double seconds,
                        std::string* value = nullptr);

@@ -1,6 +1,9 @@
 // `smodp eval --via-dds` against the in-process eval: same model, same seeds, same episodes.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <nlohmann/json.hpp>
+
 #include "dds_harness.h"
 #include "sim_random.h"
 #include "smodp/sdk/policy_runner.h"
@@ -73,18 +76,24 @@ TEST(EvalViaDds, SameEpisodesAsTheInProcessEval) {
   o.tasks = {0, 3};
   o.seed = 11;
   o.progress = false;
-  o.workers = 2;
   sim::DdsEvalOptions d;
   d.robot.domain = domain;
+  // `smodp eval` in its own process first: its workers fork, and a process that has already
+  // rendered (OSMesa's threads) must not fork.
+  run_cli("eval --model " + model +
+          " --suite multi --episodes 2 --tasks 0 3 --seed 11 --workers 2 --quiet --json " + dir +
+          "/in.json");
+  const nlohmann::json in = nlohmann::json::parse(std::ifstream(dir + "/in.json"));
   const sim::DdsEvalResult via = sim::evaluate_via_dds(o, d);
-  const sim::EvalResult in = sim::evaluate(o);
 
-  ASSERT_EQ(via.eval.tasks.size(), in.tasks.size());
-  EXPECT_EQ(via.eval.successes, in.successes);
-  EXPECT_EQ(via.eval.chunks, in.chunks);
-  for (size_t i = 0; i < in.tasks.size(); ++i) {
-    EXPECT_EQ(via.eval.tasks[i].successes, in.tasks[i].successes) << in.tasks[i].name;
-    EXPECT_DOUBLE_EQ(via.eval.tasks[i].mean_steps, in.tasks[i].mean_steps) << in.tasks[i].name;
+  ASSERT_EQ(via.eval.tasks.size(), in["tasks"].size());
+  EXPECT_EQ(via.eval.successes, in["successes"].get<int>());
+  EXPECT_EQ(via.eval.chunks, in["chunks"].get<int64_t>());
+  for (size_t i = 0; i < via.eval.tasks.size(); ++i) {
+    const auto& t = in["tasks"][i];
+    EXPECT_EQ(via.eval.tasks[i].name, t["name"].get<std::string>());
+    EXPECT_EQ(via.eval.tasks[i].successes, t["successes"].get<int>()) << t["name"];
+    EXPECT_DOUBLE_EQ(via.eval.tasks[i].mean_steps, t["mean_steps"].get<double>()) << t["name"];
   }
   EXPECT_EQ(via.seed_mismatches, 0);
   std::string err;

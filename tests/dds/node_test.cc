@@ -149,6 +149,8 @@ TEST_F(NodeTest, StaleObservationsHoldWithADiagnosticAndFreshOnesResume) {
 TEST_F(NodeTest, MalformedSamplesAreCountedAndRejectedWhileTheNodeKeepsServing) {
   start(63);
   robot_->send_task(kTask, 1, false, 0);
+  // The task topic keeps only the newest sample: let the node take this one first.
+  ASSERT_TRUE(robot_->wait_task(1, 5)) << node_->log();
   const auto img = test_image(kSize, 3);
   const auto pos = test_joints(3);
   const int64_t s = dds::now_ns();

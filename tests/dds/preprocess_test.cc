@@ -119,7 +119,7 @@ TEST(Preprocess, RejectsInconsistentFramesWithAReasonAndLeavesOutputAlone) {
   EXPECT_FALSE(pre.run(view(d, 4, 5, 12, "rgb8"), out.data(), &why));  // too few bytes
   EXPECT_NE(why.find("bytes"), std::string::npos) << why;
   EXPECT_FALSE(pre.run(view(d, 0, 4, 12, "rgb8"), out.data(), &why));
-  EXPECT_FALSE(pre.run(view(d, 4, 4, 12, "mono8"), out.data(), &why));  // 48 bytes != 16
+  EXPECT_FALSE(pre.run(view(d, 4, 4, 4, "mono8"), out.data(), &why));  // 48 bytes != 4 * 4
   for (uint8_t v : out) EXPECT_EQ(v, 0x5A);
 }
 

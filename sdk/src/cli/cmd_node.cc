@@ -4,6 +4,7 @@
 #include <signal.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <ctime>
@@ -220,17 +221,24 @@ int run_sim_serve(int argc, char** argv) {
     const int t = task >= 0 ? task : 0;
     sim::SimEnv env(suite.tasks.at(t), d.image_size > 0 ? d.image_size : 128);
     const auto s = robot.stream(env, suite, t, episode, rate, duration);
-    std::vector<double> rt = s.round_trip_ms;
-    std::sort(rt.begin(), rt.end());
-    auto pct = [&](double p) {
-      return rt.empty() ? 0.0 : rt[std::min(rt.size() - 1, size_t(p * rt.size()))];
+    auto pct = [](std::vector<double> v, double p) {
+      if (v.empty()) return 0.0;
+      std::sort(v.begin(), v.end());
+      return v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
     };
     std::printf(
         "streamed %lld observations at %.1f Hz for %.0f s: %lld chunks, %lld missing, %lld "
-        "episodes; round trip p50 %.2f ms, p99 %.2f ms, max %.2f ms\n",
+        "episodes\n",
         static_cast<long long>(s.observations), rate, duration, static_cast<long long>(s.chunks),
-        static_cast<long long>(s.missing), static_cast<long long>(s.episodes), pct(0.5), pct(0.99),
-        rt.empty() ? 0.0 : rt.back());
+        static_cast<long long>(s.missing), static_cast<long long>(s.episodes));
+    const std::pair<const char*, const std::vector<double>*> rows[] = {
+        {"round trip (stamp -> chunk here)", &s.round_trip_ms},
+        {"node (stamp -> chunk published)", &s.node_ms},
+        {"preprocessing (all cameras)", &s.preprocess_ms},
+        {"inference", &s.inference_ms}};
+    for (const auto& r : rows)
+      std::printf("  %-34s p50 %7.3f ms  p99 %7.3f ms  max %7.3f ms\n", r.first,
+                  pct(*r.second, 0.5), pct(*r.second, 0.99), pct(*r.second, 1.0));
     return s.missing == 0 ? 0 : 3;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "smodp sim serve: error: %s\n", e.what());

@@ -65,6 +65,7 @@ PolicyNode::Impl::Impl(const std::string& path, const NodeConfig& c)
   task.embedding.resize(mc.text_dim);
   latencies_ms.reserve(kLatencyRing);
   in_images.resize(frame * mc.n_views * mc.n_frames);
+  request_images.resize(in_images.size());
   in_ptrs.resize(static_cast<size_t>(mc.n_views) * mc.n_frames);
   for (size_t i = 0; i < in_ptrs.size(); ++i) in_ptrs[i] = in_images.data() + i * frame;
   in_proprio.resize(mc.proprio_dim);
@@ -237,14 +238,22 @@ void PolicyNode::Impl::try_trigger(int64_t now) {
   const CameraSlot& ref = cams[0];
   if (ref.stamp_ns == 0 || ref.stamp_ns <= last_used_stamp) return;
   const int64_t tol = static_cast<int64_t>(cfg.sync_tolerance * 1e9);
+  // Streams published together can arrive in any order: while a stream's newest sample is
+  // older than the reference frame, give it until sync_tolerance after that frame arrived
+  // before settling for the older sample.
+  const bool settled = now - ref.receive_ns > tol;
   for (size_t i = 1; i < cams.size(); ++i) {
     if (cams[i].stamp_ns == 0) return;
+    if (cams[i].stamp_ns < ref.stamp_ns && !settled) return wait_until(ref.receive_ns + tol);
     if (std::llabs(cams[i].stamp_ns - ref.stamp_ns) > tol) {
       sync_problem = "camera " + cams[i].cfg.name + " is " +
                      secs((cams[i].stamp_ns - ref.stamp_ns) * 1e-9) + " from " + ref.cfg.name;
       return;
     }
   }
+  int64_t newest_joint = 0;
+  for (int k = 0; k < joint_count; ++k) newest_joint = std::max(newest_joint, joints[k].stamp_ns);
+  if (newest_joint < ref.stamp_ns && !settled) return wait_until(ref.receive_ns + tol);
   int best = -1;
   int64_t best_d = 0;
   for (int k = 0; k < joint_count; ++k) {
@@ -269,6 +278,13 @@ void PolicyNode::Impl::try_trigger(int64_t now) {
   request.receive_ns = std::max(request.receive_ns, joints[best].receive_ns);
   request.preprocess_ms = 0;
   for (const auto& c : cams) request.preprocess_ms += c.preprocess_ms;
+  // The frames of this observation, not whatever arrives before the policy thread is free.
+  const size_t frame = cams[0].frames[0].size();
+  const int F = mc.n_frames;
+  for (size_t v = 0; v < cams.size(); ++v)
+    for (int f = 0; f < F; ++f)
+      std::copy(cams[v].frames[f].begin(), cams[v].frames[f].end(),
+                request_images.begin() + (v * F + f) * frame);
   last_used_stamp = ref.stamp_ns;
   cv.notify_one();
 }
@@ -307,13 +323,24 @@ void PolicyNode::Impl::update_state(int64_t now) {
   set_state(any ? NodeState::kHold : NodeState::kWaiting, why);
 }
 
+void PolicyNode::Impl::wait_until(int64_t t) {
+  if (wake_at == 0 || t < wake_at) wake_at = t;
+}
+
 void PolicyNode::Impl::receive_loop() {
   const int64_t hb_period = static_cast<int64_t>(1e9 / cfg.heartbeat_hz);
   const int64_t diag_period = static_cast<int64_t>(1e9 / cfg.diagnostics_hz);
   int64_t next_hb = 0, next_diag = 0;
   dds_attach_t triggered[16];
   for (;;) {
-    dds_waitset_wait(waitset, triggered, 16, kTick);
+    dds_duration_t timeout = kTick;
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      if (wake_at != 0)
+        timeout = std::max<dds_duration_t>(0, std::min(timeout, wake_at - now_ns()));
+      wake_at = 0;
+    }
+    dds_waitset_wait(waitset, triggered, 16, timeout);
     {
       std::lock_guard<std::mutex> lk(mu);
       if (stopping) break;
@@ -356,7 +383,6 @@ void PolicyNode::Impl::receive_loop() {
 
 void PolicyNode::Impl::policy_loop() {
   const size_t frame = static_cast<size_t>(mc.image_size) * mc.image_size * 3;
-  const int F = mc.n_frames;
   const int64_t min_period = cfg.max_rate_hz > 0 ? static_cast<int64_t>(1e9 / cfg.max_rate_hz) : 0;
   int64_t last_start = 0;
   TaskSlot t;  // only text, id and index are used; the goal itself is copied into in_goal
@@ -369,10 +395,8 @@ void PolicyNode::Impl::policy_loop() {
       if (stopping) break;
       req = request;
       request.pending = false;
-      for (size_t v = 0; v < cams.size(); ++v)
-        for (int f = 0; f < F; ++f)
-          std::copy(cams[v].frames[f].begin(), cams[v].frames[f].end(),
-                    in_images.begin() + (v * F + f) * frame);
+      in_images.swap(request_images);  // no copy, no allocation: both were sized at start
+      for (size_t i = 0; i < in_ptrs.size(); ++i) in_ptrs[i] = in_images.data() + i * frame;
       std::copy(request_proprio.begin(), request_proprio.end(), in_proprio.begin());
       if (task.index < 0) std::copy(task.embedding.begin(), task.embedding.end(), in_goal.begin());
       t.text.assign(task.text);  // small; reuses capacity after the first chunk

@@ -65,6 +65,7 @@ struct PolicyNode::Impl {
   void on_joint_state(const sensor_msgs_msg_dds__JointState_& msg);
   void on_task(const std::string& text, uint32_t id, bool seeded, uint64_t seed);
   void try_trigger(int64_t now);
+  void wait_until(int64_t t);  // with mu held: look again at time t (ns) at the latest
   void update_state(int64_t now);
   void set_state(NodeState s, const std::string& reason);
 
@@ -92,6 +93,8 @@ struct PolicyNode::Impl {
   bool stopping = false;
   std::vector<JointSample> joints;  // ring
   std::vector<float> joint_tmp, request_proprio;
+  std::vector<uint8_t> request_images;  // the pending observation's frames
+  int64_t wake_at = 0;
   int joint_next = 0, joint_count = 0;
   TaskSlot task;
   Request request;

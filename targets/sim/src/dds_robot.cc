@@ -232,6 +232,9 @@ DdsRobot::StreamStats DdsRobot::stream(SimEnv& env, const Suite& suite, int t, i
       auto it = std::find(waiting.begin(), waiting.end(), s);
       if (it == waiting.end()) return;
       st.round_trip_ms.push_back((now_ns() - s) * 1e-6);
+      st.node_ms.push_back(c.latency_ms);
+      st.preprocess_ms.push_back(c.preprocess_ms);
+      st.inference_ms.push_back(c.inference_ms);
       // The node plans on the newest observation only: older unanswered ones got no chunk
       // and count as missing.
       st.missing += it - waiting.begin();

@@ -67,7 +67,9 @@ class DdsRobot {
   // Counts the observations that never got a chunk.
   struct StreamStats {
     int64_t observations = 0, chunks = 0, missing = 0, episodes = 0;
-    std::vector<double> round_trip_ms;
+    std::vector<double> round_trip_ms;  // observation stamp -> chunk received here
+    std::vector<double> node_ms;        // observation stamp -> chunk published (node's)
+    std::vector<double> preprocess_ms, inference_ms;
   };
   StreamStats stream(SimEnv& env, const Suite& suite, int t, int e, double rate_hz, double seconds,
                      const volatile bool* stop = nullptr);
