@@ -117,9 +117,15 @@ TEST_F(NodeTest, StaleObservationsHoldWithADiagnosticAndFreshOnesResume) {
   const auto pos = test_joints(2);
   // Two seconds old: the robot's clock says this is history.
   const int64_t old = dds::now_ns() - 2000000000LL;
-  for (int i = 0; i < 3; ++i) robot_->send_observation(old, img, kSize, pos);
+  // Camera samples are best effort and the node may still be discovering the robot's
+  // writers, so the stale observation is repeated until the node says it holds.
   FakeRobot::Heartbeat hb;
-  ASSERT_TRUE(robot_->wait_heartbeat("HOLD", "stale", 5, &hb)) << node_->log();
+  bool held = false;
+  for (int i = 0; i < 50 && !held; ++i) {
+    robot_->send_observation(old, img, kSize, pos);
+    held = robot_->wait_heartbeat("HOLD", "stale", 0.1, &hb);
+  }
+  ASSERT_TRUE(held) << node_->log();
   EXPECT_EQ(hb.state, 3);
   std::string v;
   EXPECT_TRUE(robot_->wait_diagnostic(
