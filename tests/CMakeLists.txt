@@ -5,6 +5,9 @@ function(smodp_add_test name)
   add_executable(${name} ${T_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE SMODP_SOURCE_DIR="${SMODP_SOURCE_DIR}")
+  # Tests recompute runtime results bit for bit (de-normalisation, epilogues), so they must not
+  # fuse multiplies and adds where the runtime does not (aarch64 GCC contracts by default).
+  target_compile_options(${name} PRIVATE -ffp-contract=off)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
 endfunction()
 
