@@ -9,6 +9,7 @@ target_compile_options(smodp_kernels PRIVATE -fno-exceptions -fno-rtti -ffp-cont
 file(GLOB SMODP_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
 add_library(smodp_runtime STATIC ${SMODP_RUNTIME_SOURCES})
 target_include_directories(smodp_runtime PUBLIC include PRIVATE src)
-target_link_libraries(smodp_runtime PUBLIC smodp_models_core smodp_schema smodp_kernels)
+find_package(Threads REQUIRED)
+target_link_libraries(smodp_runtime PUBLIC smodp_models_core smodp_schema smodp_kernels Threads::Threads)
 # Bit-identical kernels need the compiler not to fuse multiplies and adds differently per path.
 target_compile_options(smodp_runtime PRIVATE -fno-exceptions -fno-rtti -ffp-contract=off)

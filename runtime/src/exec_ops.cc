@@ -99,13 +99,58 @@ bool Buffers::bind(const MemoryPlan& plan, uint8_t* arena) {
   return ok && qact_stride > 0 && qact_stride % 64 == 0;
 }
 
+namespace {
+
+// Below this many multiply-accumulates a linear runs on the calling thread: waking the
+// workers costs more than it saves. The split never changes a result, only who computes it.
+constexpr long kParallelMacs = 1L << 15;
+
+struct LinearJob {
+  KernelPath path;
+  const TensorRef* t;
+  const float* bias;
+  const float* x;  // float32 weights
+  int x_stride;
+  const int8_t* qa;  // int8 weights: the quantised rows
+  const float* sa;
+  int qa_stride;
+  int rows, in, out;
+  float* y;
+  int y_stride;
+  bool accumulate;
+};
+
+void linear_part(void* ctx, int part, int parts) {
+  const LinearJob& j = *static_cast<const LinearJob*>(ctx);
+  int o0, o1;
+  split_range(j.out, part, parts, 4, &o0, &o1);
+  if (o0 >= o1) return;
+  const float* bias = j.bias ? j.bias + o0 : nullptr;
+  if (j.t->type == TensorType::kF32)
+    kernels::linear_f32(j.path, j.x, j.rows, j.x_stride, j.t->f32() + static_cast<long>(o0) * j.in,
+                        j.in, o1 - o0, bias, j.y + o0, j.y_stride, j.accumulate);
+  else
+    kernels::linear_i8(j.path, j.qa, j.sa, j.rows, j.qa_stride,
+                       j.t->i8() + static_cast<long>(o0) * j.t->row_stride, j.t->scales + o0,
+                       static_cast<int>(j.t->row_stride), j.in, o1 - o0, bias, j.y + o0, j.y_stride,
+                       j.accumulate);
+}
+
+}  // namespace
+
 void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, int y_stride,
                   bool accumulate) const {
   const TensorRef& t = w[index];
   const float* bias = w[index + 1].f32();
   const int out = static_cast<int>(t.shape[0]), in = static_cast<int>(t.shape[1]);
+  LinearJob j{path, &t,   bias, x,   x_stride, nullptr,  nullptr,
+              0,    rows, in,   out, y,        y_stride, accumulate};
+  const bool split = pool && static_cast<long>(rows) * in * out >= kParallelMacs && out >= 8;
   if (t.type == TensorType::kF32) {
-    kernels::linear_f32(path, x, rows, x_stride, t.f32(), in, out, bias, y, y_stride, accumulate);
+    if (split)
+      pool->run(linear_part, &j);
+    else
+      linear_part(&j, 0, 1);
     return;
   }
   // int8 weights: quantise the activation rows per token, in blocks of the plan's row count.
@@ -114,9 +159,15 @@ void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, i
     const int n = rows - r0 < max_rows ? rows - r0 : max_rows;
     const float* xr = x + static_cast<long>(r0) * x_stride;
     kernels::quantize_rows_i8(xr, n, in, x_stride, b.qact, b.qact_stride, b.qscales);
-    kernels::linear_i8(path, b.qact, b.qscales, n, b.qact_stride, t.i8(), t.scales,
-                       static_cast<int>(t.row_stride), in, out, bias,
-                       y + static_cast<long>(r0) * y_stride, y_stride, accumulate);
+    j.qa = b.qact;
+    j.sa = b.qscales;
+    j.qa_stride = b.qact_stride;
+    j.rows = n;
+    j.y = y + static_cast<long>(r0) * y_stride;
+    if (split)
+      pool->run(linear_part, &j);
+    else
+      linear_part(&j, 0, 1);
   }
 }
 

@@ -9,6 +9,7 @@
 #include <cstring>
 
 #include "executor.h"
+#include "thread_pool.h"
 
 // Vector types pass by value only between functions of one clone, all internal to this file,
 // so the ABI note about them does not apply.
@@ -144,12 +145,30 @@ using IV = I8;
 
 }  // namespace
 
-void conv3x3(KernelPath path, const float* in, int cin, int side, const float* w, const float* bias,
-             int cout, int stride, float* pad, float* flat, float* out) {
-  const ConvGeometry g = conv_geometry(side, stride);
-  prepare(in, cin, side, stride, g, pad);
-  const ConvArgs a{pad, &g, cin, w, bias, cout, flat};
-  switch (path) {
+namespace {
+
+struct ConvJob {
+  KernelPath path;
+  ConvArgs a;
+  float* out;
+};
+
+// Output channels [c0, c1) of the convolution: the same per-element sequence whichever
+// range a channel falls in.
+void conv_part(void* ctx, int part, int parts) {
+  const ConvJob& j = *static_cast<const ConvJob*>(ctx);
+  const ConvGeometry& g = *j.a.g;
+  int c0, c1;
+  split_range(j.a.cout, part, parts, 4, &c0, &c1);
+  if (c0 >= c1) return;
+  ConvArgs a = j.a;
+  a.w += static_cast<long>(c0) * a.cin * 9;
+  a.bias += c0;
+  a.cout = c1 - c0;
+  a.flat += static_cast<long>(c0) * g.flat;
+  const int os = g.out_side;
+  float* out = j.out + static_cast<long>(c0) * os * os;
+  switch (j.path) {
     case KernelPath::kScalar:
       conv_scalar(a, out);
       return;
@@ -166,11 +185,23 @@ void conv3x3(KernelPath path, const float* in, int cin, int side, const float* w
       break;
   }
   // Drop the flat rows' extra columns.
-  const int os = g.out_side;
-  for (int co = 0; co < cout; ++co)
+  for (int co = 0; co < a.cout; ++co)
     for (int oy = 0; oy < os; ++oy)
       std::memcpy(out + (static_cast<long>(co) * os + oy) * os,
-                  flat + co * g.flat + static_cast<long>(oy) * g.row, sizeof(float) * os);
+                  a.flat + co * g.flat + static_cast<long>(oy) * g.row, sizeof(float) * os);
+}
+
+}  // namespace
+
+void conv3x3(KernelPath path, const float* in, int cin, int side, const float* w, const float* bias,
+             int cout, int stride, float* pad, float* flat, float* out, ThreadPool* pool) {
+  const ConvGeometry g = conv_geometry(side, stride);
+  prepare(in, cin, side, stride, g, pad);
+  ConvJob j{path, ConvArgs{pad, &g, cin, w, bias, cout, flat}, out};
+  if (pool && cout >= 8)
+    pool->run(conv_part, &j);
+  else
+    conv_part(&j, 0, 1);
 }
 
 void group_norm(KernelPath path, float* x, int channels, long plane, int groups, const float* gamma,

@@ -20,6 +20,8 @@
 
 namespace smodp::runtime::exec {
 
+class ThreadPool;
+
 // Flat output runs are padded to this many floats (two vectors of the widest clone).
 inline constexpr int kConvFlatAlign = 32;
 
@@ -86,9 +88,11 @@ inline void conv_scratch_floats(const models::ModelConfig& c, uint64_t* pad, uin
 
 // out [cout][side/stride]^2 = Conv3x3_stride(in [cin][side]^2) + bias, zero padding 1, in the
 // order above. w is [cout][cin][3][3]. pad and flat are scratch of conv_scratch_floats' sizes
-// (64-byte aligned); out must not alias in. Every path gives the same bits.
+// (64-byte aligned); out must not alias in. Every path gives the same bits. With a pool the
+// output channels are split between its threads (the same bits again).
 void conv3x3(KernelPath path, const float* in, int cin, int side, const float* w, const float* bias,
-             int cout, int stride, float* pad, float* flat, float* out);
+             int cout, int stride, float* pad, float* flat, float* out,
+             ThreadPool* pool = nullptr);
 
 // In place: x = GN(x) over `groups` groups of (channels / groups) planes of `plane` floats,
 // per-channel affine, then ReLU if relu. Group statistics in double, in a fixed order: 8

@@ -27,21 +27,21 @@ void Exec::encode_images(const Observation& obs) {
     int side = S / 2;
     int ch = c.cnn_channels[0];
     conv3x3(path, b.image, 3, S, f32(TensorIndex::kStem), f32(TensorIndex::kStem + 1), ch, 2,
-            b.conv_pad, b.conv_flat, y);
+            b.conv_pad, b.conv_flat, y, pool);
     group_norm(path, y, ch, static_cast<long>(side) * side, G, f32(TensorIndex::kStemNorm),
                f32(TensorIndex::kStemNorm + 1), true);
     for (int s = 0; s < c.cnn_stages; ++s) {
       const int base = ix.stage(s);
       const long pl = static_cast<long>(side) * side;
-      conv3x3(path, y, ch, side, f32(base), f32(base + 1), ch, 1, b.conv_pad, b.conv_flat, r);
+      conv3x3(path, y, ch, side, f32(base), f32(base + 1), ch, 1, b.conv_pad, b.conv_flat, r, pool);
       group_norm(path, r, ch, pl, G, f32(base + 2), f32(base + 3), true);
-      conv3x3(path, r, ch, side, f32(base + 4), f32(base + 5), ch, 1, b.conv_pad, b.conv_flat, t);
+      conv3x3(path, r, ch, side, f32(base + 4), f32(base + 5), ch, 1, b.conv_pad, b.conv_flat, t, pool);
       group_norm(path, t, ch, pl, G, f32(base + 6), f32(base + 7), false);
       add_relu(path, y, t, ch * pl);
       if (s + 1 < c.cnn_stages) {
         const int next = c.cnn_channels[s + 1];
         conv3x3(path, y, ch, side, f32(base + 8), f32(base + 9), next, 2, b.conv_pad, b.conv_flat,
-                r);
+                r, pool);
         side /= 2;
         ch = next;
         group_norm(path, r, ch, static_cast<long>(side) * side, G, f32(base + 10), f32(base + 11),

@@ -10,6 +10,7 @@
 #include "smodp/runtime/model.h"
 #include "smodp/runtime/policy.h"
 #include "smodp/runtime/profiler.h"
+#include "thread_pool.h"
 
 namespace smodp::runtime::exec {
 
@@ -72,6 +73,7 @@ struct Exec {
   Buffers& b;
   Profiler* prof = nullptr;  // opts.profiler; every hook tests it before reading the clock
   int step = -1;             // the denoising step being run, -1 for the once-per-chunk part
+  ThreadPool* pool = nullptr;  // null: everything on the calling thread
 
   const float* f32(int index) const { return w[index].f32(); }
 

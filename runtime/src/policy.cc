@@ -13,6 +13,7 @@
 namespace smodp::runtime {
 namespace {
 
+constexpr int kMaxThreads = 64;
 constexpr size_t kRefSlot = 128;  // bytes per weight-table entry (memory_plan.cc)
 static_assert(sizeof(TensorRef) <= kRefSlot, "weight table slot too small");
 
@@ -82,6 +83,13 @@ struct RefCheck {
 
 }  // namespace
 
+Policy::Policy() = default;
+Policy::~Policy() = default;
+
+int Policy::threads() const {
+  return pool_ ? pool_->size() : 1;
+}
+
 Status Policy::create(const ModelView& view, void* arena, size_t arena_bytes,
                       const PolicyOptions& opts, Policy* out) {
   if (!out) return Status::Error(ErrorCode::kInvalidArgument, "null policy");
@@ -138,6 +146,9 @@ Status Policy::init(const PolicyWeights& w, void* arena, size_t arena_bytes,
   if (w.task_count < 0 || w.skill_count < 0 || (w.task_count > 0 && !view_ && !w.tasks) ||
       (w.skill_count > 0 && !view_ && !w.skills))
     return Status::Error(ErrorCode::kInvalidArgument, "task or skill table missing");
+  if (o.threads < 1 || o.threads > kMaxThreads)
+    return Status::Error(ErrorCode::kInvalidArgument, "threads must be 1..%d, not %d", kMaxThreads,
+                         o.threads);
   if (o.profiler) {
     // Its buffers are sized for one config's layers, experts and steps.
     const models::ModelConfig& pc = o.profiler->config();
@@ -178,6 +189,8 @@ Status Policy::init(const PolicyWeights& w, void* arena, size_t arena_bytes,
   skills_ = w.skills;
   skill_count_ = w.skill_count;
   chunks_ = 0;
+  if (!pool_ || pool_->size() != o.threads)
+    pool_.reset(o.threads > 1 ? new exec::ThreadPool(o.threads) : nullptr);
   ready_ = true;
   reset();
   return Status::Ok();
@@ -236,6 +249,8 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   exec::Exec e{c, ix, refs_, path_, opts_, b};
   Profiler* prof = opts_.profiler;
   e.prof = prof;
+  e.pool = pool_.get();
+  if (e.pool) e.pool->begin();
   uint64_t t_chunk = 0, t = 0;
   if (prof) t_chunk = t = Profiler::now();
   const TraceSink* tr = opts_.trace;
@@ -291,6 +306,7 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
       prof->record(ProfOp::kStep, i, -1, -1, 0, t_step, t);
     }
   }
+  if (e.pool) e.pool->end();
   if (prof) t = Profiler::now();
 
   const float* lo = e.f32(exec::TensorIndex::kActionMin);

@@ -27,7 +27,9 @@ struct Shape {
 // Paper config: D = 1024, 10 action tokens through an expert's fc1 (1024 -> 7680) and fc2
 // (7680 -> 1024), and the 34-token context pass of the same fc1.
 const Shape kShapes[] = {
-    {"fc1_t10", 10, 1024, 7680}, {"fc2_t10", 10, 7680, 1024}, {"fc1_t34", 34, 1024, 7680}};
+    {"fc1_t10", 10, 1024, 7680}, {"fc2_t10", 10, 7680, 1024}, {"fc1_t34", 34, 1024, 7680},
+    // The edge config's attention projections: action rows, and all rows of a chunk.
+    {"edge_qkv_t10", 10, 256, 256}, {"edge_qkv_t45", 45, 256, 256}};
 
 int copies_for(size_t bytes_per_copy, bool cold) {
   return cold ? int((kColdBytes + bytes_per_copy - 1) / bytes_per_copy) : 1;
@@ -150,14 +152,13 @@ int register_all() {
                                      bm_linear_i8, p, s, cold)
             ->Unit(benchmark::kMicrosecond);
       }
-      // float32 has one portable and one SIMD implementation per architecture.
-      for (KernelPath p : {KernelPath::kScalar, best_kernel_path()}) {
-        benchmark::RegisterBenchmark(
-            ("linear_f32/" + std::string(p == KernelPath::kScalar ? "portable" : "simd") + tail)
-                .c_str(),
-            bm_linear_f32, p, s, cold)
+      // float32: the portable code and each SIMD path (AVX-512 is the VNNI path's).
+      for (KernelPath p : kI8Paths) {
+        if (!kernel_path_supported(p)) continue;
+        const std::string name = p == KernelPath::kScalar ? "portable" : to_string(p);
+        benchmark::RegisterBenchmark(("linear_f32/" + name + tail).c_str(), bm_linear_f32, p, s,
+                                     cold)
             ->Unit(benchmark::kMicrosecond);
-        if (best_kernel_path() == KernelPath::kScalar) break;
       }
     }
   benchmark::RegisterBenchmark("quantize_rows_i8/t10_d1024", bm_quantize_rows, 10, 1024);

@@ -131,6 +131,8 @@ TEST(Alloc, ActNeverAllocates) {
         sink.on_step = noop_step;
         PolicyOptions o;
         o.trace = &sink;
+        // The thread pool is created with the policy; act() then wakes it without allocating.
+        o.threads = q == testing::Quant::kExperts ? 2 : 1;
         Policy p;
         ASSERT_TRUE(Policy::create(m.weights(), arena.get(), m.arena_bytes(), o, &p).ok());
         testing::TestObservation obs(c);

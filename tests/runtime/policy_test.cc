@@ -263,6 +263,42 @@ TEST(Policy, EveryKernelPathGivesTheSameChunk) {
   }
 }
 
+TEST(Policy, AnyThreadCountGivesTheSameChunk) {
+  auto c = testing::tiny_config();
+  for (auto a : {models::AttentionMode::kBlock, models::AttentionMode::kFull})
+    for (Quant q : {Quant::kNone, Quant::kExperts, Quant::kAll}) {
+      c.attention = a;
+      PolicyOptions o;
+      Runner ref(c, q, o);
+      ASSERT_TRUE(ref.status.ok());
+      EXPECT_EQ(ref.policy.threads(), 1);
+      TestObservation obs(c);
+      const auto want = ref.chunk(obs.view(c), Goal::task(1), 9);
+      for (int threads : {2, 3, 4}) {
+        o.threads = threads;
+        Runner run(c, q, o);
+        ASSERT_TRUE(run.status.ok()) << run.status.message;
+        EXPECT_EQ(run.policy.threads(), threads);
+        for (int rep = 0; rep < 3; ++rep) {
+          const auto got = run.chunk(obs.view(c), Goal::task(1), 9);
+          ASSERT_EQ(want.size(), got.size());
+          EXPECT_EQ(0, std::memcmp(want.data(), got.data(), want.size() * 4))
+              << threads << " threads, " << models::to_string(a);
+        }
+      }
+    }
+}
+
+TEST(Policy, ThreadCountMustBeSane) {
+  const auto c = testing::tiny_config();
+  for (int bad : {0, -1, 1000}) {
+    PolicyOptions o;
+    o.threads = bad;
+    Runner run(c, Quant::kExperts, o);
+    EXPECT_EQ(run.status.code, ErrorCode::kInvalidArgument) << bad;
+  }
+}
+
 TEST(Policy, SparseDispatchEqualsDenseWithZeroedGates) {
   for (auto a : {models::AttentionMode::kBlock, models::AttentionMode::kCausal,
                  models::AttentionMode::kFull})

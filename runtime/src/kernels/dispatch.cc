@@ -122,8 +122,9 @@ void linear_f32(KernelPath path, const float* x, int rows, int x_stride, const f
   switch (path) {
 #if defined(__x86_64__)
     case KernelPath::kAvx2:
-    case KernelPath::kAvx512Vnni:
       return linear_f32_avx2(x, rows, x_stride, w, in, out, bias, y, y_stride, accumulate);
+    case KernelPath::kAvx512Vnni:
+      return linear_f32_avx512(x, rows, x_stride, w, in, out, bias, y, y_stride, accumulate);
 #endif
 #if defined(__aarch64__)
     case KernelPath::kNeonDot:

@@ -78,6 +78,8 @@ void linear_i8_avx512vnni(const int8_t* qa, const float* sa, int rows, int qa_st
                           const float* bias, float* y, int y_stride, bool accumulate);
 void linear_f32_avx2(const float* x, int rows, int x_stride, const float* w, int in, int out,
                      const float* bias, float* y, int y_stride, bool accumulate);
+void linear_f32_avx512(const float* x, int rows, int x_stride, const float* w, int in, int out,
+                       const float* bias, float* y, int y_stride, bool accumulate);
 #endif
 #if defined(__aarch64__)
 void linear_i8_neondot(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,

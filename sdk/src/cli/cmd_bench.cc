@@ -22,6 +22,25 @@
 #include "../../../runtime/src/kernels/floor.h"
 
 namespace smodp::cli {
+namespace {
+
+// A field of /proc/self/status in bytes ("VmRSS:", "VmHWM:"); 0 where there is none.
+uint64_t proc_status_bytes(const char* key) {
+  FILE* f = std::fopen("/proc/self/status", "r");
+  if (!f) return 0;
+  char line[256];
+  unsigned long long kb = 0;
+  const size_t n = std::strlen(key);
+  while (std::fgets(line, sizeof line, f))
+    if (std::strncmp(line, key, n) == 0) {
+      kb = std::strtoull(line + n, nullptr, 10);
+      break;
+    }
+  std::fclose(f);
+  return kb * 1024;
+}
+
+}  // namespace
 
 int run_bench(int argc, char** argv) {
   CLI::App app{
@@ -33,7 +52,7 @@ int run_bench(int argc, char** argv) {
   int threads = 1, chunks = 20;
   bool dense = false, json = false, fp32 = false;
   app.add_option("--model,-m", model, "model file (.smodp)")->required();
-  app.add_option("--threads", threads, "worker threads (this runtime runs act() on 1)")
+  app.add_option("--threads", threads, "threads act() computes on, the calling thread included")
       ->capture_default_str();
   app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, vnni, neon")
       ->capture_default_str();
@@ -44,12 +63,6 @@ int run_bench(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--json", json, "print the result as JSON");
   CLI11_PARSE(app, argc, argv);
-  if (threads != 1) {
-    std::fprintf(stderr,
-                 "smodp bench: only --threads 1 is supported: act() runs on the "
-                 "calling thread\n");
-    return 2;
-  }
   runtime::PolicyOptions opts;
   if (!runtime::parse_kernel_path(kernel.c_str(), &opts.kernel)) {
     std::fprintf(stderr, "smodp bench: unknown kernel path '%s'\n", kernel.c_str());
@@ -57,7 +70,10 @@ int run_bench(int argc, char** argv) {
   }
   opts.dense_experts = dense;
   opts.fp32 = fp32;
+  opts.threads = threads;
 
+  // Resident memory before the model is mapped: what the tool itself (its libraries) holds.
+  const uint64_t rss_before = proc_status_bytes("VmRSS:");
   const int fd = ::open(model.c_str(), O_RDONLY);
   struct stat st;
   if (fd < 0 || fstat(fd, &st) != 0 || st.st_size <= 0) {
@@ -123,6 +139,10 @@ int run_bench(int argc, char** argv) {
       rc = 1;
       break;
     }
+    // Peak resident memory the model added (mapped file pages touched, the arena, the thread
+    // pool's stacks, the test inputs), read before the floor's 256 MiB buffer exists.
+    const uint64_t rss_growth = proc_status_bytes("VmHWM:") - rss_before;
+    const uint64_t rss_bound = size + view.arena_bytes() + (uint64_t{4} << 20);
     std::sort(ms.begin(), ms.end());
     const double median = ms[ms.size() / 2];
     const double p99 = ms[std::min(ms.size() - 1, static_cast<size_t>(0.99 * ms.size()))];
@@ -142,22 +162,27 @@ int run_bench(int argc, char** argv) {
           "{\"model\": \"%s\", \"kernel\": \"%s\", \"dense\": %s, \"fp32\": %s, \"chunks\": %d, "
           "\"median_ms\": %.4f, \"p99_ms\": %.4f, \"weight_bytes\": %llu, \"macs\": %llu, "
           "\"read_gbps\": %.3f, \"i8_gmacs\": %.3f, \"floor_ms\": %.4f, "
-          "\"ratio_to_floor\": %.3f}\n",
+          "\"ratio_to_floor\": %.3f, \"threads\": %d, \"file_bytes\": %zu, "
+          "\"arena_bytes\": %llu, \"rss_growth_bytes\": %llu, \"rss_bound_bytes\": %llu}\n",
           c.name, runtime::to_string(policy.kernel_path()), dense ? "true" : "false",
           fp32 ? "true" : "false", chunks, median, p99,
           static_cast<unsigned long long>(cost.weight_bytes),
           static_cast<unsigned long long>(cost.macs), gbps, mac_rate / 1e9, floor_ms,
-          median / floor_ms);
+          median / floor_ms, policy.threads(), size,
+          static_cast<unsigned long long>(view.arena_bytes()),
+          static_cast<unsigned long long>(rss_growth), static_cast<unsigned long long>(rss_bound));
     } else {
-      std::printf("model %s, kernel %s, %s experts%s, %d chunks\n", c.name,
+      std::printf("model %s, kernel %s, %s experts%s, %d chunks, %d thread%s\n", c.name,
                   runtime::to_string(policy.kernel_path()), dense ? "dense" : "sparse",
-                  fp32 ? ", fp32" : "", chunks);
+                  fp32 ? ", fp32" : "", chunks, policy.threads(), policy.threads() > 1 ? "s" : "");
       std::printf("  latency   median %.3f ms   p99 %.3f ms\n", median, p99);
       std::printf("  chunk     %.1f MB of weights read, %.3f GMAC\n", cost.weight_bytes / 1e6,
                   cost.macs / 1e9);
       std::printf("  machine   read %.2f GB/s, int8 %.2f GMAC/s\n", gbps, mac_rate / 1e9);
       std::printf("  floor     %.3f ms (memory %.3f ms, compute %.3f ms); median / floor %.2f\n",
                   floor_ms, bw_ms, mac_ms, median / floor_ms);
+      std::printf("  memory    peak RSS growth %.2f MiB; file + arena + 4 MiB = %.2f MiB\n",
+                  rss_growth / 1048576.0, rss_bound / 1048576.0);
     }
   } while (false);
   std::free(arena);

@@ -37,7 +37,7 @@ int run_profile(int argc, char** argv) {
   app.add_option("--chunks", chunks,
                  "chunks to profile (default: 50 with --random, all with --data / --sim)")
       ->check(CLI::Range(0, 1000000));
-  app.add_option("--threads", threads, "worker threads (act() runs on the calling thread: 1)")
+  app.add_option("--threads", threads, "threads act() computes on (per-op times are wall time)")
       ->capture_default_str();
   app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, vnni, neon")
       ->capture_default_str();
@@ -46,10 +46,6 @@ int run_profile(int argc, char** argv) {
   app.add_option("--out", out, "output directory")->capture_default_str();
   app.add_flag("--quiet,-q", quiet, "do not print the tables");
   CLI11_PARSE(app, argc, argv);
-  if (threads != 1) {
-    std::fprintf(stderr, "smodp profile: only --threads 1: act() runs on the calling thread\n");
-    return 2;
-  }
   if (!data.empty() && annotations.empty()) {
     std::fprintf(stderr, "smodp profile: --data needs --annotations\n");
     return 2;
@@ -60,6 +56,7 @@ int run_profile(int argc, char** argv) {
     so.model = model;
     so.kernel = kernel;
     so.dense_experts = dense;
+    so.threads = threads;
     const int limit = chunks > 0 ? chunks : (data.empty() && suite.empty() ? 50 : 0);
     so.max_chunks = limit > 0 ? std::min(limit, 1000) : 1000;
     profile::Session s(so);

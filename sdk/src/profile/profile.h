@@ -20,6 +20,7 @@ struct SessionOptions {
   std::string model;  // .smodp file
   std::string kernel = "auto";
   bool dense_experts = false;
+  int threads = 1;
   int max_chunks = 256;  // chunks kept in the event log (the rest only in the totals)
 };
 

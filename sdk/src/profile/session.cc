@@ -49,6 +49,7 @@ Session::Session(const SessionOptions& o) : opts_(o) {
   if (!runtime::parse_kernel_path(o.kernel.c_str(), &po.kernel))
     throw std::runtime_error("unknown kernel path '" + o.kernel + "'");
   po.dense_experts = o.dense_experts;
+  po.threads = o.threads;
   po.profiler = &prof_;
   // The pattern goes under everything, before create: what create writes (the weight table,
   // the schedule, precomputed embeddings) counts as touched like what act() writes.
@@ -146,6 +147,7 @@ std::vector<int64_t> Session::arena_high_water() {
   runtime::PolicyOptions po;
   runtime::parse_kernel_path(opts_.kernel.c_str(), &po.kernel);
   po.dense_experts = opts_.dense_experts;
+  po.threads = opts_.threads;
   runtime::Policy replay;
   runtime::Status s = runtime::Policy::create(view_, arena_, view_.arena_bytes(), po, &replay);
   if (!s.ok()) fail("replay", s);

@@ -5,11 +5,19 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 
 namespace smodp::sim {
 namespace {
+
+// MuJoCo's default handler appends warnings to MUJOCO_LOG.TXT in the working directory. Here
+// they go to stderr; the one that matters to an episode (a diverged simulation) is also
+// reported by SimEnv::unstable() and counted by the evaluation.
+void warning_to_stderr(const char* msg) {
+  std::fprintf(stderr, "\nmujoco: %s\n", msg);
+}
 
 constexpr int kSubsteps = 25;  // 0.002 s physics steps per 0.05 s control step
 
@@ -95,6 +103,7 @@ struct SimEnv::Impl {
 };
 
 SimEnv::SimEnv(const Task& task, int image_size) : task_(task), impl_(new Impl) {
+  mju_user_warning = warning_to_stderr;
   const std::string xml = scene_xml(task, image_size);
   mjVFS vfs;
   mj_defaultVFS(&vfs);
@@ -137,7 +146,8 @@ SimEnv::~SimEnv() = default;
 void SimEnv::reset(const InitialState& s) {
   auto* m = impl_->m;
   auto* d = impl_->d;
-  mj_resetData(m, d);
+  mj_resetData(m, d);  // also clears the warning counters step() watches
+  unstable_ = false;
   // Receptacles are fixed bodies: place them through the model's body poses.
   for (size_t i = 0; i < impl_->rec_body.size(); ++i) {
     const int b = impl_->rec_body[i];
@@ -214,6 +224,10 @@ void SimEnv::step(const float action[7]) {
     for (int i = 0; i < 4; ++i) mq[i] = (1 - w) * from_quat[i] + w * sign * impl_->target_quat[i];
     mju_normalize4(mq);
     mj_step(m, d);
+    if (d->warning[mjWARN_BADQACC].number > 0) {
+      unstable_ = true;
+      break;
+    }
   }
   ++steps_;
   bool all = true;

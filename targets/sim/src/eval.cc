@@ -31,6 +31,7 @@ struct Job {
 
 struct EpisodeOutcome {
   bool success = false;
+  bool unstable = false;
   int steps = 0;
   std::vector<double> act_ms;
 };
@@ -113,6 +114,7 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
     ++in_chunk;
   }
   out.success = env.success();
+  out.unstable = env.unstable();
   out.steps = env.steps();
   if (strip) strip->finish(out.success);
   return out;
@@ -126,6 +128,7 @@ std::string EvalResult::to_json() const {
   j["success_rate"] = success_rate;
   j["episodes"] = episodes;
   j["successes"] = successes;
+  j["unstable_episodes"] = unstable_episodes;
   j["seconds"] = seconds;
   j["chunks"] = chunks;
   j["act_ms_median"] = act_ms_median;
@@ -204,13 +207,11 @@ EvalResult evaluate(const EvalOptions& o) {
             strip = std::make_unique<SheetStrip>(sheet_dir, static_cast<int>(j),
                                                  suite.tasks[job.task].instruction);
           const auto r = run_episode(*runner, *env, suite, job.task, job.episode, o, strip.get());
-          const std::string line = json{{"task", job.task},
-                                        {"episode", job.episode},
-                                        {"success", r.success},
-                                        {"steps", r.steps},
-                                        {"act_ms", r.act_ms}}
-                                       .dump() +
-                                   "\n";
+          const std::string line =
+              json{{"task", job.task},       {"episode", job.episode}, {"success", r.success},
+                   {"unstable", r.unstable}, {"steps", r.steps},       {"act_ms", r.act_ms}}
+                  .dump() +
+              "\n";
           if (::write(fds[1], line.data(), line.size()) != static_cast<ssize_t>(line.size()))
             rc = 1;
         }
@@ -240,6 +241,7 @@ EvalResult evaluate(const EvalOptions& o) {
       TaskResult& tr = per[j["task"].get<int>()];
       tr.episodes += 1;
       tr.successes += j["success"].get<bool>();
+      res.unstable_episodes += j["unstable"].get<bool>();
       tr.mean_steps += j["steps"].get<int>();
       for (double x : j["act_ms"]) act_ms.push_back(x);
       ++done;

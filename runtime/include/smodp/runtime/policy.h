@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 
 #include "smodp/models/config.h"
 #include "smodp/runtime/kernels.h"
@@ -18,6 +19,10 @@ namespace smodp::runtime {
 // test and reads no clock.
 struct Profiler;
 
+namespace exec {
+class ThreadPool;
+}
+
 struct PolicyOptions {
   KernelPath kernel = KernelPath::kAuto;
   // Require every linear of the model to be stored as float32 (a `--quantize none`
@@ -30,6 +35,11 @@ struct PolicyOptions {
   bool dense_experts = false;
   const TraceSink* trace = nullptr;  // callbacks receive the chunk's intermediate values
   Profiler* profiler = nullptr;
+  // Threads act() computes on, the calling thread included: threads - 1 workers are started
+  // by create() and kept until the policy is destroyed. Large linears and convolutions are
+  // split by output channel, so the chunk is bit-identical for any thread count. Workers
+  // spin during act() and sleep between calls.
+  int threads = 1;
 };
 
 // One observation: images[v * n_frames + f] for view v and frame f (oldest first), each
@@ -96,7 +106,8 @@ struct PolicyWeights {
 
 class Policy {
  public:
-  Policy() = default;
+  Policy();
+  ~Policy();
   Policy(const Policy&) = delete;
   Policy& operator=(const Policy&) = delete;
 
@@ -120,6 +131,7 @@ class Policy {
   KernelPath kernel_path() const { return path_; }
   const PolicyOptions& options() const { return opts_; }
   uint64_t chunks() const { return chunks_; }
+  int threads() const;
 
  private:
   Status init(const PolicyWeights& w, void* arena, size_t arena_bytes, const PolicyOptions& o);
@@ -137,6 +149,7 @@ class Policy {
   int skill_count_ = 0;
   const ModelView* view_ = nullptr;
   uint64_t chunks_ = 0;
+  std::unique_ptr<exec::ThreadPool> pool_;
 
   friend class Executor;
 };

@@ -44,7 +44,10 @@ class SimEnv {
   // All goals held for kHoldSteps consecutive steps.
   bool success() const { return held_ >= kHoldSteps; }
   bool goal_satisfied(int goal) const;
-  bool done() const { return success() || steps_ >= task_.max_steps; }
+  // The physics diverged (a NaN or huge acceleration, after which MuJoCo resets its state):
+  // the episode is over and counts as a failure.
+  bool unstable() const { return unstable_; }
+  bool done() const { return unstable_ || success() || steps_ >= task_.max_steps; }
 
   // Privileged state for the scripted expert and for tests.
   void hand_position(double out[3]) const;
@@ -62,6 +65,7 @@ class SimEnv {
   std::unique_ptr<Impl> impl_;
   int steps_ = 0;
   int held_ = 0;
+  bool unstable_ = false;
 };
 
 // The MJCF of a task's scene (also written by `smodp sim scene` for inspection).

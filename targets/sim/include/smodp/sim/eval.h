@@ -32,6 +32,8 @@ struct TaskResult {
 struct EvalResult {
   double success_rate = 0;
   int episodes = 0, successes = 0;
+  // Episodes ended early because the physics diverged (counted as failures).
+  int unstable_episodes = 0;
   std::vector<TaskResult> tasks;
   double seconds = 0;
   double act_ms_median = 0;  // policy latency per chunk, over all chunks

@@ -1,0 +1,66 @@
+// A fixed pool of worker threads created with a policy. act() splits its large linears and
+// convolutions into one contiguous range of output channels per thread; every output is
+// computed by the same code in the same order whichever thread runs it, so results are
+// bit-identical for any thread count.
+//
+// Workers spin while a chunk is being computed (an act() call lasts milliseconds, too short
+// to sleep and wake per op) and sleep on a condition variable between calls: act() wakes them
+// once at its start (one futex call) and lets them sleep at its end. A wait that outlasts a
+// few thousand pauses yields the core instead (more threads than free cores). No heap use
+// after construction.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace smodp::runtime::exec {
+
+class ThreadPool {
+ public:
+  // part runs on thread `part` of `parts` (part 0 is the calling thread).
+  using Fn = void (*)(void* ctx, int part, int parts);
+
+  // threads >= 2: threads - 1 workers are started here.
+  explicit ThreadPool(int threads);
+  ~ThreadPool();
+  ThreadPool(const ThreadPool&) = delete;
+  ThreadPool& operator=(const ThreadPool&) = delete;
+
+  int size() const { return static_cast<int>(workers_.size()) + 1; }
+
+  // Between begin() and end(), run() may be called; workers spin instead of sleeping.
+  void begin();
+  void end();
+
+  // Runs fn(ctx, p, size()) for every p on its own thread and returns when all are done.
+  void run(Fn fn, void* ctx);
+
+ private:
+  void work(int index);
+
+  std::vector<std::thread> workers_;
+  std::atomic<uint64_t> generation_{0};
+  std::atomic<int> pending_{0};
+  std::atomic<bool> active_{false};
+  bool stop_ = false;  // guarded by mutex_
+  Fn fn_ = nullptr;
+  void* ctx_ = nullptr;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+};
+
+// The half-open range [*begin, *end) of n items that part p of `parts` takes, with boundaries
+// on multiples of `align` (the kernels' output blocks) so no block is split.
+inline void split_range(int n, int part, int parts, int align, int* begin, int* end) {
+  const int blocks = (n + align - 1) / align;
+  const int b0 = static_cast<int>(static_cast<int64_t>(blocks) * part / parts);
+  const int b1 = static_cast<int>(static_cast<int64_t>(blocks) * (part + 1) / parts);
+  *begin = b0 * align < n ? b0 * align : n;
+  *end = b1 * align < n ? b1 * align : n;
+}
+
+}  // namespace smodp::runtime::exec
