@@ -9,7 +9,7 @@ if(TARGET smodp_dds AND TARGET smodp)
   target_compile_definitions(smodp_dds_node_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
   add_dependencies(smodp_dds_node_test smodp)
   if(TARGET smodp_sim_dds)
-    smodp_add_test(smodp_dds_eval_test eval_test.cc dds_harness.cc
+    smodp_add_test(smodp_dds_eval_test eval_test.cc dds_harness.cc SERIAL
                    LIBS smodp_sim_dds smodp_sim smodp_dds smodp_sdk smodp_models_io)
     target_compile_definitions(smodp_dds_eval_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
     target_include_directories(smodp_dds_eval_test PRIVATE ${SMODP_SOURCE_DIR}/targets/sim/src)

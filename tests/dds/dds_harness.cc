@@ -53,6 +53,15 @@ std::string write_node_config(const std::string& dir, const std::string& extra) 
   return path;
 }
 
+uint64_t NodeProcess::resident_bytes() const {
+  std::ifstream f("/proc/" + std::to_string(pid_) + "/status");
+  std::string key;
+  uint64_t kb = 0;
+  while (f >> key)
+    if (key == "VmRSS:" && f >> kb) return kb * 1024;
+  return 0;
+}
+
 NodeProcess::NodeProcess(const std::string& model, const std::string& config, int domain,
                          const std::string& log)
     : log_(log) {

@@ -36,6 +36,9 @@ class NodeProcess {
   ~NodeProcess();
   bool running();
   int stop(int sig = 15);  // the exit status (or 128 + signal)
+  pid_t pid() const { return pid_; }
+  // VmRSS of the node process in bytes (0 if it cannot be read).
+  uint64_t resident_bytes() const;
   std::string log() const;
 
  private:

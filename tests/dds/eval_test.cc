@@ -1,7 +1,10 @@
 // `smodp eval --via-dds` against the in-process eval: same model, same seeds, same episodes.
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <fstream>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 #include "dds_harness.h"
@@ -109,6 +112,52 @@ TEST(EvalViaDds, SameEpisodesAsTheInProcessEval) {
     EXPECT_EQ(v.success, r.success);
     for (int k = 0; k < 3; ++k) EXPECT_EQ(v.hand[k], r.hand[k]);
   }
+  EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
+}
+
+// The robot streams like a real one (an observation every 1/30 s for a minute, each control
+// tick executing the newest chunk); `sim serve` exits non-zero if any observation got no
+// chunk. The node's resident memory after warm-up must stay flat.
+TEST(EvalViaDds, SustainedThirtyHertzForAMinuteLosesNoChunkAndDoesNotGrow) {
+  use_loopback_config();
+  const std::string dir = temp_dir("sustained");
+  const sim::Suite suite = sim::make_suite("multi");
+  std::vector<TaskEntry> tasks;
+  for (const auto& t : suite.tasks) tasks.push_back({t.name, t.instruction});
+  const std::string model = make_tiny_model(dir, tasks);
+  const int domain = 67;
+  NodeProcess node(model, write_node_config(dir), domain, dir + "/node.log");
+  std::atomic<uint64_t> rss_warm{0}, rss_peak{0};
+  std::atomic<bool> streaming{true};
+  std::thread sampler([&] {
+    const auto t0 = std::chrono::steady_clock::now();
+    while (streaming) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(500));
+      const double s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const uint64_t r = node.resident_bytes();
+      if (s >= 15 && rss_warm == 0) rss_warm = r;
+      if (rss_warm != 0) rss_peak = std::max<uint64_t>(rss_peak, r);
+    }
+  });
+  const std::string cmd = std::string(SMODP_CLI) +
+                          " sim serve --suite multi --task 0 --rate 30 --duration 60 --domain " +
+                          std::to_string(domain) + " > " + dir + "/serve.log 2>&1";
+  const int rc = std::system(cmd.c_str());
+  streaming = false;
+  sampler.join();
+  std::ifstream serve(dir + "/serve.log");
+  const std::string report((std::istreambuf_iterator<char>(serve)),
+                           std::istreambuf_iterator<char>());
+  std::printf("sim serve: %s\nnode resident memory: %llu bytes at 15 s, peak %llu after\n",
+              report.c_str(), static_cast<unsigned long long>(rss_warm.load()),
+              static_cast<unsigned long long>(rss_peak.load()));
+  EXPECT_EQ(rc, 0) << "an observation got no chunk:\n" << report << node.log();
+  EXPECT_NE(report.find("1800 chunks, 0 missing"), std::string::npos) << report;
+  ASSERT_GT(rss_warm.load(), 0u);
+  // From 15 s to the end: at most 256 KiB (a few pages of allocator and DDS bookkeeping).
+  EXPECT_LE(rss_peak.load() - rss_warm.load(), 256u * 1024)
+      << "resident memory grew from " << rss_warm << " to " << rss_peak << " bytes";
   EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
 }
 
