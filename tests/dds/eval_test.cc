@@ -4,8 +4,8 @@
 #include <atomic>
 #include <chrono>
 #include <fstream>
-#include <thread>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "dds_harness.h"
 #include "sim_random.h"
@@ -133,8 +133,7 @@ TEST(EvalViaDds, SustainedThirtyHertzForAMinuteLosesNoChunkAndDoesNotGrow) {
     const auto t0 = std::chrono::steady_clock::now();
     while (streaming) {
       std::this_thread::sleep_for(std::chrono::milliseconds(500));
-      const double s =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const uint64_t r = node.resident_bytes();
       if (s >= 15 && rss_warm == 0) rss_warm = r;
       if (rss_warm != 0) rss_peak = std::max<uint64_t>(rss_peak, r);
