@@ -29,7 +29,9 @@ struct Shape {
 const Shape kShapes[] = {
     {"fc1_t10", 10, 1024, 7680}, {"fc2_t10", 10, 7680, 1024}, {"fc1_t34", 34, 1024, 7680},
     // The edge config's attention projections: action rows, and all rows of a chunk.
-    {"edge_qkv_t10", 10, 256, 256}, {"edge_qkv_t45", 45, 256, 256}};
+    {"edge_qkv_t10", 10, 256, 256}, {"edge_qkv_t45", 45, 256, 256},
+    // The edge config's expert layers for the 10 action rows.
+    {"edge_fc1_t10", 10, 256, 512}, {"edge_fc2_t10", 10, 512, 256}};
 
 int copies_for(size_t bytes_per_copy, bool cold) {
   return cold ? int((kColdBytes + bytes_per_copy - 1) / bytes_per_copy) : 1;
