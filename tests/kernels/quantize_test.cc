@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <random>
 #include <vector>
@@ -93,6 +94,42 @@ TEST(QuantizeRows, NonFiniteInputStaysInRange) {
     EXPECT_LE(q[i], 127);
   }
   EXPECT_EQ(q[2], -127);  // the finite values of a row with a NaN are still quantised
+}
+
+}  // namespace
+}  // namespace smodp::runtime::kernels
+
+namespace smodp::runtime::kernels {
+namespace {
+
+// The vector clone the CPU picks against the plain loop, bit for bit, including NaN, the
+// infinities, signed zeros and subnormals, at every length around the 16-float vectors.
+TEST(QuantizeRows, VectorCloneEqualsTheScalarLoopBitForBit) {
+  std::mt19937 rng(7);
+  const float specials[] = {std::numeric_limits<float>::quiet_NaN(),
+                            std::numeric_limits<float>::infinity(),
+                            -std::numeric_limits<float>::infinity(),
+                            -0.0f,
+                            0.0f,
+                            1e-40f,
+                            -1e-40f,
+                            3.0e38f};
+  for (int cols : {1, 5, 15, 16, 17, 31, 32, 33, 64, 100, 256, 512, 1031}) {
+    for (int variant = 0; variant < 3; ++variant) {
+      const int rows = 6, q_stride = round_up(cols, 64) + 64, x_stride = cols + 3;
+      std::vector<float> x = testing::random_floats(size_t(rows) * x_stride, -4.0f, 4.0f, &rng);
+      if (variant == 1)
+        for (size_t i = 0; i < x.size(); i += 7) x[i] = specials[(i / 7) % 8];
+      if (variant == 2)
+        for (int i = 0; i < x_stride; ++i) x[i] = 0.0f;  // an all-zero row
+      std::vector<int8_t> qa(size_t(rows) * q_stride, 0x11), qb(qa);
+      std::vector<float> sa(rows), sb(rows);
+      quantize_rows_i8(x.data(), rows, cols, x_stride, qa.data(), q_stride, sa.data());
+      quantize_rows_i8_scalar(x.data(), rows, cols, x_stride, qb.data(), q_stride, sb.data());
+      ASSERT_EQ(0, std::memcmp(qa.data(), qb.data(), qa.size())) << cols << " " << variant;
+      ASSERT_EQ(0, std::memcmp(sa.data(), sb.data(), sa.size() * 4)) << cols << " " << variant;
+    }
+  }
 }
 
 }  // namespace

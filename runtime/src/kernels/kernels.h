@@ -21,6 +21,9 @@ namespace smodp::runtime::kernels {
 // observations); they produce some q in range, never undefined behaviour.
 void quantize_rows_i8(const float* x, int rows, int cols, int x_stride, int8_t* q, int q_stride,
                       float* scales);
+// The plain loop that defines it (quantize_rows_i8 may run a vector clone with the same bits).
+void quantize_rows_i8_scalar(const float* x, int rows, int cols, int x_stride, int8_t* q,
+                             int q_stride, float* scales);
 
 // y[r][o] = v or y[r][o] + v (accumulate) with
 //   v = (float)acc * (sa[r] * sw[o]) (+ bias[o] if bias),  acc = sum_i qa[r][i] * w[o][i]
