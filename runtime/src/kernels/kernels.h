@@ -16,9 +16,10 @@ namespace smodp::runtime::kernels {
 
 // Per-row symmetric int8 quantisation: s[r] = max|x[r]| / 127, q = nearbyint(x * (127 / max))
 // clamped to [-127, 127]; an all-zero row gives s = 0 and q = 0. Bytes cols..q_stride-1 of
-// every q row are zeroed, so q can feed linear_i8 with in = cols. A single implementation
-// serves every path. Non-finite inputs are the caller's problem (the executor checks its
-// observations); they produce some q in range, never undefined behaviour.
+// every q row are zeroed, so q can feed linear_i8 with in = cols. Every kernel path uses it;
+// the CPU picks a vector clone with the scalar loop's bits. Non-finite inputs are the
+// caller's problem (the executor checks its observations); they produce some q in range,
+// never undefined behaviour.
 void quantize_rows_i8(const float* x, int rows, int cols, int x_stride, int8_t* q, int q_stride,
                       float* scales);
 // The plain loop that defines it (quantize_rows_i8 may run a vector clone with the same bits).
