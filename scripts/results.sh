@@ -32,8 +32,7 @@ fi
 derive() {
   local name=$1
   shift
-  cp "models/configs/$CONFIG.json" "$OUT/$name.base.json"
-  /usr/bin/python3 - "$OUT/$name.base.json" "$OUT/$name.json" "$name" "$@" <<'EOF'
+  /usr/bin/python3 - "models/configs/$CONFIG.json" "$OUT/$name.json" "$name" "$@" <<'EOF'
 import json, sys
 src, dst, name, *pairs = sys.argv[1:]
 c = json.load(open(src))
@@ -43,7 +42,6 @@ for p in pairs:
     c[k] = json.loads(v)
 json.dump(c, open(dst, "w"), indent=2)
 EOF
-  rm -f "$OUT/$name.base.json"
 }
 
 # train NAME CONFIG_FILE DATA STEPS [extra train args...]: trains, converts, remembers the

@@ -62,13 +62,18 @@ sim::DdsEpisode replay(sdk::PolicyRunner& runner, const sim::Suite& suite, int t
   return out;
 }
 
+// A random tiny model whose task table is the suite's.
+std::string make_suite_model(const std::string& dir, const sim::Suite& suite) {
+  std::vector<TaskEntry> tasks;
+  for (const auto& t : suite.tasks) tasks.push_back({t.name, t.instruction});
+  return make_tiny_model(dir, tasks);
+}
+
 TEST(EvalViaDds, SameEpisodesAsTheInProcessEval) {
   use_loopback_config();
   const std::string dir = temp_dir("eval");
   const sim::Suite suite = sim::make_suite("multi");
-  std::vector<TaskEntry> tasks;
-  for (const auto& t : suite.tasks) tasks.push_back({t.name, t.instruction});
-  const std::string model = make_tiny_model(dir, tasks);
+  const std::string model = make_suite_model(dir, suite);
   const int domain = 65;
   NodeProcess node(model, write_node_config(dir), domain, dir + "/node.log");
 
@@ -121,10 +126,7 @@ TEST(EvalViaDds, SameEpisodesAsTheInProcessEval) {
 TEST(EvalViaDds, SustainedThirtyHertzForAMinuteLosesNoChunkAndDoesNotGrow) {
   use_loopback_config();
   const std::string dir = temp_dir("sustained");
-  const sim::Suite suite = sim::make_suite("multi");
-  std::vector<TaskEntry> tasks;
-  for (const auto& t : suite.tasks) tasks.push_back({t.name, t.instruction});
-  const std::string model = make_tiny_model(dir, tasks);
+  const std::string model = make_suite_model(dir, sim::make_suite("multi"));
   const int domain = 67;
   NodeProcess node(model, write_node_config(dir), domain, dir + "/node.log");
   std::atomic<uint64_t> rss_warm{0}, rss_peak{0};

@@ -75,6 +75,12 @@ typedef signed char B16 __attribute__((vector_size(16)));
     return i;                                                                        \
   }
 
+// The definition: every element through the tails.
+struct Scalar {
+  static float max_abs(const float* xr, int cols) { return max_abs_tail(xr, 0, cols, 0.0f); }
+  static int quantize(const float*, int, float, int8_t*) { return 0; }
+};
+
 struct Generic {
   SMODP_QUANTIZE_BODY
 };
@@ -111,20 +117,7 @@ void quantize_rows(const float* x, int rows, int cols, int x_stride, int8_t* q, 
 
 void quantize_rows_i8_scalar(const float* x, int rows, int cols, int x_stride, int8_t* q,
                              int q_stride, float* scales) {
-  for (int r = 0; r < rows; ++r) {
-    const float* xr = x + static_cast<long>(r) * x_stride;
-    int8_t* qr = q + static_cast<long>(r) * q_stride;
-    const float max_abs = max_abs_tail(xr, 0, cols, 0.0f);
-    if (max_abs == 0.0f) {
-      std::memset(qr, 0, static_cast<size_t>(q_stride));
-      scales[r] = 0.0f;
-      continue;
-    }
-    const float inv = 127.0f / max_abs;
-    quantize_tail(xr, 0, cols, inv, qr);
-    if (q_stride > cols) std::memset(qr + cols, 0, static_cast<size_t>(q_stride - cols));
-    scales[r] = max_abs / 127.0f;
-  }
+  quantize_rows<Scalar>(x, rows, cols, x_stride, q, q_stride, scales);
 }
 
 void quantize_rows_i8(const float* x, int rows, int cols, int x_stride, int8_t* q, int q_stride,
