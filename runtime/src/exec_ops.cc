@@ -171,27 +171,6 @@ void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, i
   }
 }
 
-void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta,
-                float* y) {
-  for (int r = 0; r < rows; ++r) {
-    const float* xr = x + static_cast<long>(r) * dim;
-    float* yr = y + static_cast<long>(r) * dim;
-    // Statistics in double: two passes, so wide rows lose nothing to cancellation.
-    double mean = 0.0;
-    for (int i = 0; i < dim; ++i) mean += xr[i];
-    mean /= dim;
-    double var = 0.0;
-    for (int i = 0; i < dim; ++i) {
-      const double d = xr[i] - mean;
-      var += d * d;
-    }
-    var /= dim;
-    const float m = static_cast<float>(mean);
-    const float inv = static_cast<float>(1.0 / std::sqrt(var + 1e-5));
-    for (int i = 0; i < dim; ++i) yr[i] = (xr[i] - m) * inv * gamma[i] + beta[i];
-  }
-}
-
 void gelu_inplace(float* x, int n) {
   gelu(x, n);
 }

@@ -26,9 +26,6 @@ typedef float F4 __attribute__((vector_size(16)));
 typedef float F8 __attribute__((vector_size(32)));
 typedef float F16 __attribute__((vector_size(64)));
 typedef double D4 __attribute__((vector_size(32)));
-typedef double D8 __attribute__((vector_size(64)));
-typedef long long I4 __attribute__((vector_size(32)));
-typedef long long I8 __attribute__((vector_size(64)));
 
 // Zero-padded copy of `in` in the layout of exec_simd.h; the slack after each channel's data
 // is zeroed too, so the dropped columns read defined values.
@@ -101,9 +98,6 @@ void conv_scalar(const ConvArgs& a, float* out) {
 // conversions are lowered for that instruction set rather than element by element.
 namespace generic {
 using V = F8;
-using DV = D4;
-using FV = F4;
-using IV = I4;
 #include "exec_simd_body.inc"
 }  // namespace generic
 
@@ -116,9 +110,6 @@ using IV = I4;
 #endif
 namespace avx2 {
 using V = F8;
-using DV = D4;
-using FV = F4;
-using IV = I4;
 #include "exec_simd_body.inc"
 }  // namespace avx2
 #if defined(__clang__)
@@ -131,9 +122,6 @@ using IV = I4;
 #endif
 namespace avx512 {
 using V = F16;
-using DV = D8;
-using FV = F8;
-using IV = I8;
 #include "exec_simd_body.inc"
 }  // namespace avx512
 #if defined(__clang__)
@@ -239,6 +227,16 @@ void attend(const float* q, const float* K, const float* V, int ncols, int dim, 
   if (__builtin_cpu_supports("avx2")) return avx2::attend(q, K, V, ncols, dim, heads, scores, out);
 #endif
   generic::attend(q, K, V, ncols, dim, heads, scores, out);
+}
+
+void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta,
+                float* y) {
+#if defined(__x86_64__)
+  // Every clone gives the same bits, so the CPU rather than the kernel path picks one.
+  if (__builtin_cpu_supports("avx512f")) return avx512::layer_norm(x, rows, dim, gamma, beta, y);
+  if (__builtin_cpu_supports("avx2")) return avx2::layer_norm(x, rows, dim, gamma, beta, y);
+#endif
+  generic::layer_norm(x, rows, dim, gamma, beta, y);
 }
 
 void gelu(float* x, long n) {

@@ -104,10 +104,12 @@ void group_norm(KernelPath path, float* x, int channels, long plane, int groups,
 // y = max(y + t, 0) elementwise over n floats (the residual join of a stage).
 void add_relu(KernelPath path, float* y, const float* t, long n);
 
-// In place: x = 0.5 x (1 + erf(x / sqrt 2)), evaluated in double lanes as
+// In place: x = 0.5 x (1 + erf(x / sqrt 2)), evaluated in float lanes as
 // 1 + erf(z) = 2 - erfc(|z|) (z >= 0) or erfc(|z|) (z < 0), erfc(a) = t exp(-a^2 + P(t)),
-// t = 1 / (1 + a / 2), P a degree-10 least-squares fit (relative error of erfc below 1e-8 on
-// [0, 9]; erfc is 0 beyond), then rounded to float. The same operations on every CPU.
+// t = 1 / (1 + a / 2), P a degree-10 least-squares fit (erfc is 0 beyond a = 9), exp by range
+// reduction and a degree-7 Taylor polynomial. Within 1e-6 relative of the exact value plus
+// 1e-9 absolute (below x = -3.5 the rounding of a^2 dominates). The same operations on every
+// CPU.
 void gelu(float* x, long n);
 
 // One query row against key/value rows [0, ncols), `dim` floats apart, per head of

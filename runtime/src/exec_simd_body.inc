@@ -83,34 +83,58 @@ inline double reduce8(D4 lo, D4 hi) {
   return ((lo[0] + hi[0]) + (lo[2] + hi[2])) + ((lo[1] + hi[1]) + (lo[3] + hi[3]));
 }
 
+// Mean and variance of n floats in double: 8 partial sums (element i into sum i mod 8), the
+// fixed tree of reduce8, then the same over (x - mean)^2.
+inline void mean_var(const float* base, long n, double* mean_out, double* var_out) {
+  const long body = n & ~7L;
+  D4 lo = {0, 0, 0, 0}, hi = {0, 0, 0, 0};
+  for (long i = 0; i < body; i += 8) {
+    lo += widen(base + i);
+    hi += widen(base + i + 4);
+  }
+  for (long i = body; i < n; ++i) (i & 4 ? hi : lo)[i & 3] += base[i];
+  const double mean = reduce8(lo, hi) / static_cast<double>(n);
+  const D4 mv = {mean, mean, mean, mean};
+  lo = D4{0, 0, 0, 0};
+  hi = D4{0, 0, 0, 0};
+  for (long i = 0; i < body; i += 8) {
+    const D4 d0 = widen(base + i) - mv;
+    const D4 d1 = widen(base + i + 4) - mv;
+    lo += d0 * d0;
+    hi += d1 * d1;
+  }
+  for (long i = body; i < n; ++i) {
+    const double d = base[i] - mean;
+    (i & 4 ? hi : lo)[i & 3] += d * d;
+  }
+  *mean_out = mean;
+  *var_out = reduce8(lo, hi) / static_cast<double>(n);
+}
+
+void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta,
+                float* y) {
+  for (int r = 0; r < rows; ++r) {
+    const float* xr = x + static_cast<long>(r) * dim;
+    float* yr = y + static_cast<long>(r) * dim;
+    double mean, var;
+    mean_var(xr, dim, &mean, &var);
+    const float m = static_cast<float>(mean);
+    const float inv = static_cast<float>(1.0 / std::sqrt(var + 1e-5));
+    const V mvec = splat(m), iv = splat(inv);
+    int i = 0;
+    for (; i + L <= dim; i += L)
+      store(yr + i, (load(xr + i) - mvec) * iv * load(gamma + i) + load(beta + i));
+    for (; i < dim; ++i) yr[i] = (xr[i] - m) * inv * gamma[i] + beta[i];
+  }
+}
+
 void group_norm(float* x, int channels, long plane, int groups, const float* gamma,
                 const float* beta, bool relu) {
   const int per = channels / groups;
   for (int gi = 0; gi < groups; ++gi) {
     float* base = x + static_cast<long>(gi) * per * plane;
-    const long n = per * plane;
-    const long body = n & ~7L;
-    D4 lo = {0, 0, 0, 0}, hi = {0, 0, 0, 0};
-    for (long i = 0; i < body; i += 8) {
-      lo += widen(base + i);
-      hi += widen(base + i + 4);
-    }
-    for (long i = body; i < n; ++i) (i & 4 ? hi : lo)[i & 3] += base[i];
-    const double mean = reduce8(lo, hi) / static_cast<double>(n);
-    const D4 mv = {mean, mean, mean, mean};
-    lo = D4{0, 0, 0, 0};
-    hi = D4{0, 0, 0, 0};
-    for (long i = 0; i < body; i += 8) {
-      const D4 d0 = widen(base + i) - mv;
-      const D4 d1 = widen(base + i + 4) - mv;
-      lo += d0 * d0;
-      hi += d1 * d1;
-    }
-    for (long i = body; i < n; ++i) {
-      const double d = base[i] - mean;
-      (i & 4 ? hi : lo)[i & 3] += d * d;
-    }
-    const double var = reduce8(lo, hi) / static_cast<double>(n);
+    double mean, var;
+    mean_var(base, static_cast<long>(per) * plane, &mean, &var);
     const float m = static_cast<float>(mean);
     const float inv = static_cast<float>(1.0 / std::sqrt(var + 1e-5));
     for (int ch = 0; ch < per; ++ch) {
@@ -145,75 +169,69 @@ void add_relu(float* y, const float* t, long n) {
   }
 }
 
-// GELU in double lanes (exec_simd.h): 1 + erf(z) = 2 - erfc(|z|) for z >= 0 and erfc(|z|)
-// below, erfc(a) = t exp(-a^2 + P(t)), t = 1 / (1 + a / 2), zero past a = 9. Two groups of
-// lanes go through every step together: each step is a long dependent chain, and the second
-// group fills its latency.
-inline DV splat_dv(double s) {
-  return s - DV{};
-}
+// GELU in float lanes (exec_simd.h): 1 + erf(z) = 2 - erfc(|z|) for z >= 0 and erfc(|z|)
+// below, erfc(a) = t exp(-a^2 + P(t)), t = 1 / (1 + a / 2), zero past a = 9. Float rather than
+// double lanes: twice the lanes per register and a shorter exp, for an error of a few float ulps
+// (the model's outputs move by far less than the executor's 1e-5 agreement with its
+// reference). Two groups of lanes go through every step together: each step is a long
+// dependent chain, and the second group fills its latency.
+typedef int VI __attribute__((vector_size(sizeof(V))));
 
-inline DV exp_lanes(DV y) {
-  const DV magic = splat_dv(0x1.8p52);
-  const DV m = y * splat_dv(1.4426950408889634) + magic;  // round(y / ln 2) in the low bits
-  const DV k = m - magic;
-  const DV r = (y - k * splat_dv(0x1.62e42fefa39efp-1)) - k * splat_dv(0x1.abc9e3b39803fp-56);
-  // e^r, |r| <= ln(2) / 2: Taylor to degree 10 (remainder below 2e-12 relative).
-  DV p = splat_dv(1.0 / 3628800.0);
-  const double inv_fact[] = {1.0 / 362880.0, 1.0 / 40320.0, 1.0 / 5040.0, 1.0 / 720.0, 1.0 / 120.0,
-                             1.0 / 24.0,     1.0 / 6.0,     0.5,          1.0,         1.0};
-  for (double f : inv_fact) p = p * r + splat_dv(f);
-  IV bits, mb, magic_bits;
-  std::memcpy(&bits, &p, sizeof(DV));
-  std::memcpy(&mb, &m, sizeof(DV));
-  std::memcpy(&magic_bits, &magic, sizeof(DV));
-  bits += (mb - magic_bits) << 52;  // times 2^k; k >= -130 here, so the result stays normal
-  DV out;
-  std::memcpy(&out, &bits, sizeof(DV));
+// e^y for y in [-83, 1]: y = k ln 2 + r with ln 2 split so k * hi is exact (k has at most 8
+// bits, hi 9), then Taylor to degree 7 on |r| <= ln(2) / 2 (remainder below 1e-8 relative).
+// 2^k stays normal over that range, so the exponent is added to the bits directly.
+inline V exp_lanes(V y) {
+  const V magic = splat(0x1.8p23f);
+  const V m = y * splat(1.44269504f) + magic;  // round(y / ln 2) in the low mantissa bits
+  const V k = m - magic;
+  const V r = (y - k * splat(0.693359375f)) - k * splat(-2.12194440e-4f);
+  V p = splat(1.0f / 5040.0f);
+  const float inv_fact[] = {1.0f / 720.0f, 1.0f / 120.0f, 1.0f / 24.0f, 1.0f / 6.0f, 0.5f, 1.0f,
+                            1.0f};
+  for (float f : inv_fact) p = p * r + splat(f);
+  VI bits, mb, magic_bits;
+  std::memcpy(&bits, &p, sizeof(V));
+  std::memcpy(&mb, &m, sizeof(V));
+  std::memcpy(&magic_bits, &magic, sizeof(V));
+  bits += (mb - magic_bits) << 23;
+  V out;
+  std::memcpy(&out, &bits, sizeof(V));
   return out;
 }
 
-inline DV gelu_lanes(DV x) {
-  static const double kErfcPoly[] = {-0.1537000872750298, 1.043652505016995,  -2.979385588650514,
-                                     4.534325792665271,   -3.845540095101487, 1.861074753303009,
-                                     -0.7976842448982935, 0.2507518439545295, 0.3499409078880062,
-                                     1.0021574802675877,  -1.2655932661188916};
-  const DV z = x * splat_dv(0.70710678118654752440);
-  const DV a = z < splat_dv(0.0) ? -z : z;
-  const DV t = splat_dv(1.0) / (splat_dv(1.0) + splat_dv(0.5) * a);
-  DV p = splat_dv(kErfcPoly[0]);
-  for (int i = 1; i < 11; ++i) p = p * t + splat_dv(kErfcPoly[i]);
-  DV erfc = t * exp_lanes(p - a * a);
-  erfc = a > splat_dv(9.0) ? splat_dv(0.0) : erfc;
-  const DV one_plus_erf = z < splat_dv(0.0) ? erfc : splat_dv(2.0) - erfc;
-  return splat_dv(0.5) * x * one_plus_erf;
-}
-
-inline DV widen_dv(const float* p) {
-  FV v;
-  std::memcpy(&v, p, sizeof(FV));
-  return __builtin_convertvector(v, DV);
-}
-
-inline void narrow_dv(float* p, DV v) {
-  const FV f = __builtin_convertvector(v, FV);
-  std::memcpy(p, &f, sizeof(FV));
+inline V gelu_lanes(V x) {
+  static const float kErfcPoly[] = {-0.1537000872750298f, 1.043652505016995f,
+                                    -2.979385588650514f,  4.534325792665271f,
+                                    -3.845540095101487f,  1.861074753303009f,
+                                    -0.7976842448982935f, 0.2507518439545295f,
+                                    0.3499409078880062f,  1.0021574802675877f,
+                                    -1.2655932661188916f};
+  const V z = x * splat(0.70710678f);
+  const V a = z < splat(0.0f) ? -z : z;
+  // Past a = 9 the result is erfc = 0; clamping first keeps the exponent in exp's range.
+  const V ac = a > splat(9.0f) ? splat(9.0f) : a;
+  const V t = splat(1.0f) / (splat(1.0f) + splat(0.5f) * ac);
+  V p = splat(kErfcPoly[0]);
+  for (int i = 1; i < 11; ++i) p = p * t + splat(kErfcPoly[i]);
+  V erfc = t * exp_lanes(p - ac * ac);
+  erfc = a > splat(9.0f) ? splat(0.0f) : erfc;
+  const V one_plus_erf = z < splat(0.0f) ? erfc : splat(2.0f) - erfc;
+  return splat(0.5f) * x * one_plus_erf;
 }
 
 void gelu(float* x, long n) {
-  constexpr int DL = static_cast<int>(sizeof(DV) / sizeof(double));
   long i = 0;
-  for (; i + 2 * DL <= n; i += 2 * DL) {
-    const DV g0 = gelu_lanes(widen_dv(x + i));
-    const DV g1 = gelu_lanes(widen_dv(x + i + DL));
-    narrow_dv(x + i, g0);
-    narrow_dv(x + i + DL, g1);
+  for (; i + 2 * L <= n; i += 2 * L) {
+    const V g0 = gelu_lanes(load(x + i));
+    const V g1 = gelu_lanes(load(x + i + L));
+    store(x + i, g0);
+    store(x + i + L, g1);
   }
-  for (; i < n; i += DL) {  // the rest through the same lanes, zero-padded
-    float tail[DL] = {};
-    const long m = n - i < DL ? n - i : DL;
+  for (; i < n; i += L) {  // the rest through the same lanes, zero-padded
+    float tail[L] = {};
+    const long m = n - i < L ? n - i : L;
     for (long j = 0; j < m; ++j) tail[j] = x[i + j];
-    narrow_dv(tail, gelu_lanes(widen_dv(tail)));
+    store(tail, gelu_lanes(load(tail)));
     for (long j = 0; j < m; ++j) x[i + j] = tail[j];
   }
 }

@@ -71,8 +71,8 @@ struct Exec {
   KernelPath path;
   const PolicyOptions& opts;
   Buffers& b;
-  Profiler* prof = nullptr;  // opts.profiler; every hook tests it before reading the clock
-  int step = -1;             // the denoising step being run, -1 for the once-per-chunk part
+  Profiler* prof = nullptr;    // opts.profiler; every hook tests it before reading the clock
+  int step = -1;               // the denoising step being run, -1 for the once-per-chunk part
   ThreadPool* pool = nullptr;  // null: everything on the calling thread
 
   const float* f32(int index) const { return w[index].f32(); }
@@ -101,7 +101,10 @@ inline uint64_t lap(Profiler* p, ProfOp o, int step, int layer, uint32_t rows, u
   return t1;
 }
 
-// Small ops (exec_ops.cc).
+// Small ops (exec_ops.cc; layer_norm in exec_simd.cc).
+// y[r] = (x[r] - mean) * inv * gamma + beta per row of dim floats, inv = 1 / sqrt(var + 1e-5);
+// mean and variance in double over 8 partial sums in the order of group_norm (exec_simd.h).
+// The same bits on every CPU; y may be x.
 void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta, float* y);
 void gelu_inplace(float* x, int n);
 void softmax_inplace(float* x, int n);

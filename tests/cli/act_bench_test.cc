@@ -3,6 +3,7 @@
 // latency against the machine's floor, the thread count and the resident memory it added.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -36,7 +37,10 @@ Result run(const std::string& args, bool merge = false) {
 class ActBench : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new std::string(::testing::TempDir() + "/smodp_act_bench_test");
+    // One directory per process: ctest runs each test of this suite as its own process, in
+    // parallel, and a shared directory let one process read a model another was rewriting.
+    dir_ =
+        new std::string(::testing::TempDir() + "/smodp_act_bench_test_" + std::to_string(getpid()));
     ASSERT_EQ(std::system(("mkdir -p " + *dir_).c_str()), 0);
     ASSERT_EQ(run("init --config tiny --seed 2 -o " + *dir_ + "/tiny.safetensors").status, 0);
     ASSERT_EQ(run("convert " + *dir_ + "/tiny.safetensors -o " + *dir_ + "/tiny.smodp").status, 0);
@@ -45,7 +49,10 @@ class ActBench : public ::testing::Test {
                   .status,
               0);
   }
-  static void TearDownTestSuite() { delete dir_; }
+  static void TearDownTestSuite() {
+    std::system(("rm -rf " + *dir_).c_str());
+    delete dir_;
+  }
   static std::string model(const char* name = "tiny") { return *dir_ + "/" + name + ".smodp"; }
   static std::string* dir_;
 };

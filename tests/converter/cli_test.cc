@@ -1,5 +1,6 @@
 // The `smodp convert / verify / inspect` commands, run as a user runs them.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <fstream>
@@ -40,7 +41,8 @@ void write_text(const std::string& path, const std::string& text) {
 class Cli : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = ::testing::TempDir() + "/smodp_cli_test";
+    // One directory per process: ctest runs these tests as parallel processes.
+    dir_ = ::testing::TempDir() + "/smodp_cli_test_" + std::to_string(getpid());
     std::string mk = "mkdir -p " + dir_;
     ASSERT_EQ(std::system(mk.c_str()), 0);
     ASSERT_EQ(run("init --config tiny --seed 1 -o " + dir_ + "/tiny.safetensors").status, 0);
@@ -49,6 +51,7 @@ class Cli : public ::testing::Test {
                    {"name": "open", "instruction": "open the top drawer"}])");
     write_text(dir_ + "/skills.json", R"(["reach the block", "grasp the block", "lift"])");
   }
+  static void TearDownTestSuite() { std::system(("rm -rf " + dir_).c_str()); }
   static std::string dir_;
 };
 std::string Cli::dir_;
