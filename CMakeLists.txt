@@ -14,6 +14,7 @@ endif()
 # headers: the configuration used for cross builds (targets/aarch64).
 option(SMODP_RUNTIME_ONLY "Build only the runtime and its tests" OFF)
 option(SMODP_BUILD_TRAINER "Build the C++ trainer (Eigen)" ON)
+option(SMODP_TRAINER_NATIVE "Compile the trainer's matrix products for the build machine's CPU" ON)
 option(SMODP_BUILD_SIM "Build the MuJoCo simulated robot" ON)
 option(SMODP_WITH_DDS "Build the Cyclone DDS policy node" ON)
 option(SMODP_WITH_OPENCV "Build OpenCV image preprocessing and pictures" ON)

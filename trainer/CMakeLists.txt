@@ -18,6 +18,26 @@ file(GLOB SMODP_TRAINER_CORE_SOURCES CONFIGURE_DEPENDS
 add_library(smodp_trainer_core STATIC ${SMODP_TRAINER_CORE_SOURCES})
 target_include_directories(smodp_trainer_core PUBLIC include PRIVATE src)
 target_link_libraries(smodp_trainer_core PUBLIC smodp_models_io Eigen3::Eigen Threads::Threads)
+# Training runs on the machine that builds it, so the matrix products (src/ops/gemm.cc, where
+# the trainer spends most of its time) may use every vector instruction that machine has:
+# Eigen's generic build is SSE only, and edge trains about 1.9x faster with AVX-512. Only that
+# file: the rest of the trainer's Eigen code stays on the baseline (see gemm.h for why), and the
+# runtime never gets this flag (it picks its SIMD at run time).
+if(SMODP_TRAINER_NATIVE AND NOT CMAKE_CROSSCOMPILING)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native SMODP_HAS_MARCH_NATIVE)
+  if(SMODP_HAS_MARCH_NATIVE)
+    # No implicit contraction into fused multiply-adds (Eigen's kernels use FMA explicitly);
+    # GCC 12 flags the placeholder operands of its own AVX-512 intrinsics once Eigen's packet
+    # code is inlined ("'__Y' may be used uninitialized"), a false alarm.
+    set(SMODP_GEMM_FLAGS -march=native -ffp-contract=off)
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+      list(APPEND SMODP_GEMM_FLAGS -Wno-maybe-uninitialized -Wno-uninitialized)
+    endif()
+    set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/ops/gemm.cc
+                                PROPERTIES COMPILE_OPTIONS "${SMODP_GEMM_FLAGS}")
+  endif()
+endif()
 
 file(GLOB_RECURSE SMODP_TRAINER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
 list(REMOVE_ITEM SMODP_TRAINER_SOURCES ${SMODP_TRAINER_CORE_SOURCES})

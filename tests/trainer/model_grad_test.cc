@@ -56,7 +56,10 @@ std::vector<float> unit(std::mt19937_64& rng, int n) {
   std::normal_distribution<float> d;
   std::vector<float> v(n);
   float s = 0;
-  for (auto& x : v) s += (x = d(rng)) * x;
+  for (auto& x : v) {
+    x = d(rng);
+    s += x * x;
+  }
   for (auto& x : v) x /= std::sqrt(s);
   return v;
 }

@@ -251,7 +251,9 @@ void attention_check(std::mt19937_64& rng, AttnMask mask, int tq, int tk) {
   for (int h = 0; h < heads; ++h)
     for (int i = 0; i < tq; ++i)
       for (int j = 0; j < tk; ++j)
-        if (!mask.allowed(i, j)) EXPECT_EQ(c.probs[h](i, j), 0.0);
+        if (!mask.allowed(i, j)) {
+          EXPECT_EQ(c.probs[h](i, j), 0.0);
+        }
   Attention<double>::backward(as_mat(q, tq, D), as_mat(k, tk, D), as_mat(v, tk, D), heads, c,
                               as_mat(r, tq, D), dq, dk, dv, s);
   expect_gradient("q", f, q, as_vec(dq));
@@ -305,7 +307,9 @@ TEST_F(OpsGrad, TopKGateSelectsAndDifferentiates) {
         sum += c.gate(i, e);
       }
       EXPECT_EQ(count, 2);
-      if (renorm) EXPECT_NEAR(sum, 1.0, 1e-12);
+      if (renorm) {
+        EXPECT_NEAR(sum, 1.0, 1e-12);
+      }
     }
     M dl, s;
     const M dp = as_mat(rp, n, E);

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <numeric>
 
+#include "ops/gemm.h"
 #include "smodp/trainer/ops_losses.h"
 
 namespace smodp::trainer {
@@ -17,7 +18,10 @@ template <class T>
 Mat<T> contrastive_weights(const Mat<T>& u, double keep_ratio) {
   const int B = static_cast<int>(u.rows());
   const int m = contrastive_keep_count(B, keep_ratio);
-  Mat<T> d = (u * u.transpose()).cwiseMax(T(0));
+  const int U = static_cast<int>(u.cols());
+  Mat<T> d(B, B);
+  gemm(B, B, U, u.data(), U, false, u.data(), U, true, d.data(), B, false);
+  d = d.cwiseMax(T(0));
   d.diagonal().setZero();
   Mat<T> w = Mat<T>::Zero(B, B);
   std::vector<int> order(B);
@@ -34,7 +38,10 @@ template <class T>
 T weighted_contrastive(const Mat<T>& a, const Mat<T>& b, const Mat<T>& w, T tau, Mat<T>* da,
                        Mat<T>* db) {
   const int B = static_cast<int>(a.rows());
-  Mat<T> logits = a * b.transpose() / tau;
+  const int U = static_cast<int>(a.cols());
+  Mat<T> logits(B, B);
+  gemm(B, B, U, a.data(), U, false, b.data(), U, true, logits.data(), B, false);
+  logits /= tau;
   int valid = 0;
   for (int i = 0; i < B; ++i) valid += w.row(i).sum() > T(0);
   if (valid == 0) return T(0);
@@ -53,8 +60,8 @@ T weighted_contrastive(const Mat<T>& a, const Mat<T>& b, const Mat<T>& w, T tau,
     dlog.row(i) = (e / se - w.row(i) / ws) / T(valid);
   }
   dlog /= tau;
-  if (da) da->noalias() += dlog * b;
-  if (db) db->noalias() += dlog.transpose() * a;
+  if (da) gemm(B, U, B, dlog.data(), B, false, b.data(), U, false, da->data(), U, true);
+  if (db) gemm(B, U, B, dlog.data(), B, true, a.data(), U, false, db->data(), U, true);
   return loss / T(valid);
 }
 

@@ -2,6 +2,7 @@
 #include <cmath>
 #include <limits>
 
+#include "gemm.h"
 #include "smodp/trainer/ops_attention.h"
 
 namespace smodp::trainer {
@@ -17,7 +18,7 @@ void Attention<T>::forward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, in
   for (int h = 0; h < heads; ++h) {
     Mat<T>& p = c.probs[h];
     p.resize(tq, tk);
-    p.noalias() = q.middleCols(h * dh, dh) * k.middleCols(h * dh, dh).transpose();
+    gemm(tq, tk, dh, q.data() + h * dh, D, false, k.data() + h * dh, D, true, p.data(), tk, false);
     for (int i = 0; i < tq; ++i) {
       T mx = -std::numeric_limits<T>::infinity();
       for (int j = 0; j < tk; ++j) {
@@ -31,7 +32,7 @@ void Attention<T>::forward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, in
       }
       p.row(i) /= sum;
     }
-    o.middleCols(h * dh, dh).noalias() = p * v.middleCols(h * dh, dh);
+    gemm(tq, dh, tk, p.data(), tk, false, v.data() + h * dh, D, false, o.data() + h * dh, D, false);
   }
 }
 
@@ -46,16 +47,19 @@ void Attention<T>::backward(const Mat<T>& q, const Mat<T>& k, const Mat<T>& v, i
   dv.resize(v.rows(), D);
   for (int h = 0; h < heads; ++h) {
     const Mat<T>& p = c.probs[h];
-    auto dO = dout.middleCols(h * dh, dh);
-    dv.middleCols(h * dh, dh).noalias() = p.transpose() * dO;
-    scratch.resize(p.rows(), p.cols());
-    scratch.noalias() = dO * v.middleCols(h * dh, dh).transpose();  // dP
+    const int tq = static_cast<int>(p.rows()), tk = static_cast<int>(p.cols());
+    const T* dO = dout.data() + h * dh;
+    gemm(tk, dh, tq, p.data(), tk, true, dO, D, false, dv.data() + h * dh, D, false);
+    scratch.resize(tq, tk);
+    gemm(tq, tk, dh, dO, D, false, v.data() + h * dh, D, true, scratch.data(), tk, false);  // dP
     for (int i = 0; i < p.rows(); ++i) {
       const T s = p.row(i).dot(scratch.row(i));
       scratch.row(i) = (p.row(i).array() * (scratch.row(i).array() - s) * scale).matrix();
     }
-    dq.middleCols(h * dh, dh).noalias() = scratch * k.middleCols(h * dh, dh);
-    dk.middleCols(h * dh, dh).noalias() = scratch.transpose() * q.middleCols(h * dh, dh);
+    gemm(tq, dh, tk, scratch.data(), tk, false, k.data() + h * dh, D, false, dq.data() + h * dh, D,
+         false);
+    gemm(tk, dh, tq, scratch.data(), tk, true, q.data() + h * dh, D, false, dk.data() + h * dh, D,
+         false);
   }
 }
 

@@ -1,6 +1,7 @@
 // Vision ops: 3x3 convolution (im2col + one GEMM), GroupNorm, average pooling to tokens.
 #include <cmath>
 
+#include "gemm.h"
 #include "smodp/trainer/ops_conv.h"
 
 namespace smodp::trainer {
@@ -79,9 +80,9 @@ template <class T>
 void Conv3x3<T>::forward(const ConvParams<T>& p, int stride, int side, const Mat<T>& x, Mat<T>& y,
                          Mat<T>& col) {
   im2col(x, p.cin, side, stride, col);
-  CMatMap<T> w(p.w, p.cout, p.cin * 9);
-  y.resize(p.cout, col.cols());
-  y.noalias() = w * col;
+  const int k = p.cin * 9, n = static_cast<int>(col.cols());
+  y.resize(p.cout, n);
+  gemm(p.cout, n, k, p.w, k, false, col.data(), n, false, y.data(), n, false);
   y.colwise() += Eigen::Map<const Eigen::Matrix<T, Eigen::Dynamic, 1>>(p.b, p.cout);
 }
 
@@ -91,13 +92,14 @@ void Conv3x3<T>::backward(const ConvParams<T>& p, int stride, int side, const Ma
                           Mat<T>& col, Mat<T>& dcol) {
   if (g.w) {
     im2col(x, p.cin, side, stride, col);
-    MatMap<T>(g.w, p.cout, p.cin * 9).noalias() += dy * col.transpose();
+    const int n = static_cast<int>(col.cols());
+    gemm(p.cout, p.cin * 9, n, dy.data(), n, false, col.data(), n, true, g.w, p.cin * 9, true);
   }
   if (g.b) Eigen::Map<Eigen::Matrix<T, Eigen::Dynamic, 1>>(g.b, p.cout) += dy.rowwise().sum();
   if (dx) {
-    CMatMap<T> w(p.w, p.cout, p.cin * 9);
-    dcol.resize(p.cin * 9, dy.cols());
-    dcol.noalias() = w.transpose() * dy;
+    const int k = p.cin * 9, n = static_cast<int>(dy.cols());
+    dcol.resize(k, n);
+    gemm(k, n, p.cout, p.w, k, true, dy.data(), n, false, dcol.data(), n, false);
     if (!accumulate) dx->setZero(p.cin, side * side);
     col2im_add(dcol, p.cin, side, stride, *dx);
   }

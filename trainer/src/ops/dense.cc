@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "gemm.h"
 #include "smodp/trainer/ops.h"
 
 namespace smodp::trainer {
@@ -10,23 +11,21 @@ template <class T>
 void Linear<T>::forward(const LinearParams<T>& p, const Mat<T>& x, Mat<T>& y) {
   CMatMap<T> w(p.w, p.out, p.in);
   y.resize(x.rows(), p.out);
-  y.noalias() = x * w.transpose();
+  gemm(static_cast<int>(x.rows()), p.out, p.in, x.data(), p.in, false, w.data(), p.in, true,
+       y.data(), p.out, false);
   if (p.b) y.rowwise() += Eigen::Map<const RowVec<T>>(p.b, p.out);
 }
 
 template <class T>
 void Linear<T>::backward(const LinearParams<T>& p, const Mat<T>& x, const Mat<T>& dy,
                          const ParamGrads<T>& g, Mat<T>* dx, bool accumulate) {
-  if (g.w) MatMap<T>(g.w, p.out, p.in).noalias() += dy.transpose() * x;
+  const int rows = static_cast<int>(dy.rows());
+  if (g.w) gemm(p.out, p.in, rows, dy.data(), p.out, true, x.data(), p.in, false, g.w, p.in, true);
   if (g.b) Eigen::Map<RowVec<T>>(g.b, p.out) += dy.colwise().sum();
   if (dx) {
-    CMatMap<T> w(p.w, p.out, p.in);
-    if (accumulate) {
-      dx->noalias() += dy * w;
-    } else {
-      dx->resize(dy.rows(), p.in);
-      dx->noalias() = dy * w;
-    }
+    if (!accumulate) dx->resize(rows, p.in);
+    gemm(rows, p.in, p.out, dy.data(), p.out, false, p.w, p.in, false, dx->data(), p.in,
+         accumulate);
   }
 }
 
