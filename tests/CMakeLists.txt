@@ -1,10 +1,12 @@
 # GoogleTest suites, one folder per part. smodp_add_test(name sources... LIBS libs...)
 include(GoogleTest)
+set(SMODP_TESTS_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 # SERIAL: the test measures timing or memory of real processes, so ctest runs it alone.
 function(smodp_add_test name)
   cmake_parse_arguments(T "SERIAL" "" "LIBS" ${ARGN})
   add_executable(${name} ${T_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${SMODP_TESTS_DIR})  # common/ helpers
   target_compile_definitions(${name} PRIVATE SMODP_SOURCE_DIR="${SMODP_SOURCE_DIR}")
   # Tests recompute runtime results bit for bit (de-normalisation, epilogues), so they must not
   # fuse multiplies and adds where the runtime does not (aarch64 GCC contracts by default).

@@ -101,9 +101,13 @@ bool Buffers::bind(const MemoryPlan& plan, uint8_t* arena) {
 
 namespace {
 
-// Below this many multiply-accumulates a linear runs on the calling thread: waking the
-// workers costs more than it saves. The split never changes a result, only who computes it.
-constexpr long kParallelMacs = 1L << 15;
+// Below this many multiply-accumulates a linear runs on the calling thread: handing half of it
+// to a worker costs more than it saves. Per weight type, because an int8 multiply-accumulate is
+// about 8x cheaper than a float32 one: both thresholds are about 10 us of one core's work. (At
+// 32k MACs for both, the edge model's 1.3M-MAC int8 expert layers were split and its chunk was
+// slower on 2 threads than on 1.) The split never changes a result, only who computes it.
+constexpr long kParallelMacsF32 = 1L << 18;
+constexpr long kParallelMacsI8 = 1L << 21;
 
 struct LinearJob {
   KernelPath path;
@@ -145,7 +149,9 @@ void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, i
   const int out = static_cast<int>(t.shape[0]), in = static_cast<int>(t.shape[1]);
   LinearJob j{path, &t,   bias, x,   x_stride, nullptr,  nullptr,
               0,    rows, in,   out, y,        y_stride, accumulate};
-  const bool split = pool && static_cast<long>(rows) * in * out >= kParallelMacs && out >= 8;
+  const long macs = static_cast<long>(rows) * in * out;
+  const bool split =
+      pool && out >= 8 && macs >= (t.type == TensorType::kF32 ? kParallelMacsF32 : kParallelMacsI8);
   if (t.type == TensorType::kF32) {
     if (split)
       pool->run(linear_part, &j);

@@ -2,7 +2,6 @@
 // holds every intermediate a comparison with another implementation needs, and bench reports
 // latency against the machine's floor, the thread count and the resident memory it added.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -12,26 +11,17 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "common/command.h"
+
 namespace smodp {
 namespace {
 
-struct Result {
-  int status = -1;
-  std::string out;
-};
+using Result = testing::CommandResult;
 
 // stdout only, unless `merge` (then stderr too).
 Result run(const std::string& args, bool merge = false) {
-  const std::string cmd = std::string(SMODP_CLI) + " " + args + (merge ? " 2>&1" : " 2>/dev/null");
-  FILE* p = popen(cmd.c_str(), "r");
-  Result r;
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.out.append(buf, n);
-  const int st = pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+  return testing::run_command(std::string(SMODP_CLI) + " " + args +
+                              (merge ? " 2>&1" : " 2>/dev/null"));
 }
 
 class ActBench : public ::testing::Test {

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "common/command.h"
 #include "smodp/converter/convert.h"
 #include "smodp/converter/describe.h"
 #include "smodp/models/config_json.h"
@@ -16,22 +17,10 @@
 namespace smodp {
 namespace {
 
-struct Run {
-  int status;
-  std::string out;
-};
+using Run = testing::CommandResult;
 
 Run run(const std::string& args) {
-  const std::string cmd = std::string(SMODP_CLI) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  Run r{-1, ""};
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.out.append(buf, n);
-  const int st = pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+  return testing::run_command(std::string(SMODP_CLI) + " " + args + " 2>&1");
 }
 
 void write_text(const std::string& path, const std::string& text) {

@@ -81,7 +81,9 @@ TEST(Policy, ActsWithinTheActionRangeAndReportsItsDecisions) {
     for (int j = 0; j < c.top_k; ++j) {
       EXPECT_GE(r.experts[l * c.top_k + j], 0);
       EXPECT_LT(r.experts[l * c.top_k + j], c.n_experts);
-      if (j) EXPECT_LT(r.experts[l * c.top_k + j - 1], r.experts[l * c.top_k + j]);
+      if (j) {
+        EXPECT_LT(r.experts[l * c.top_k + j - 1], r.experts[l * c.top_k + j]);
+      }
       EXPECT_GT(r.gates[l * c.top_k + j], 0.0f);
       sum += r.gates[l * c.top_k + j];
     }
@@ -265,6 +267,10 @@ TEST(Policy, EveryKernelPathGivesTheSameChunk) {
 
 TEST(Policy, AnyThreadCountGivesTheSameChunk) {
   auto c = testing::tiny_config();
+  // Wide enough that the linears are split between threads too (a 10-row int8 expert layer is
+  // 10 x 256 x 1024 MACs, above the runtime's int8 threshold), not only the convolutions.
+  c.d_model = 256;
+  c.expert_hidden = 1024;
   for (auto a : {models::AttentionMode::kBlock, models::AttentionMode::kFull})
     for (Quant q : {Quant::kNone, Quant::kExperts, Quant::kAll}) {
       c.attention = a;
