@@ -91,8 +91,7 @@ inline void conv_scratch_floats(const models::ModelConfig& c, uint64_t* pad, uin
 // (64-byte aligned); out must not alias in. Every path gives the same bits. With a pool the
 // output channels are split between its threads (the same bits again).
 void conv3x3(KernelPath path, const float* in, int cin, int side, const float* w, const float* bias,
-             int cout, int stride, float* pad, float* flat, float* out,
-             ThreadPool* pool = nullptr);
+             int cout, int stride, float* pad, float* flat, float* out, ThreadPool* pool = nullptr);
 
 // In place: x = GN(x) over `groups` groups of (channels / groups) planes of `plane` floats,
 // per-channel affine, then ReLU if relu. Group statistics in double, in a fixed order: 8
@@ -103,6 +102,10 @@ void group_norm(KernelPath path, float* x, int channels, long plane, int groups,
 
 // y = max(y + t, 0) elementwise over n floats (the residual join of a stage).
 void add_relu(KernelPath path, float* y, const float* t, long n);
+
+// y[r] = (x[r] - mean) * inv * gamma + beta per row of dim floats, inv = 1 / sqrt(var + 1e-5);
+// mean and variance in double in group_norm's order. The same bits on every CPU; y may be x.
+void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta, float* y);
 
 // In place: x = 0.5 x (1 + erf(x / sqrt 2)), evaluated in float lanes as
 // 1 + erf(z) = 2 - erfc(|z|) (z >= 0) or erfc(|z|) (z < 0), erfc(a) = t exp(-a^2 + P(t)),

@@ -101,11 +101,7 @@ inline uint64_t lap(Profiler* p, ProfOp o, int step, int layer, uint32_t rows, u
   return t1;
 }
 
-// Small ops (exec_ops.cc; layer_norm in exec_simd.cc).
-// y[r] = (x[r] - mean) * inv * gamma + beta per row of dim floats, inv = 1 / sqrt(var + 1e-5);
-// mean and variance in double over 8 partial sums in the order of group_norm (exec_simd.h).
-// The same bits on every CPU; y may be x.
-void layer_norm(const float* x, int rows, int dim, const float* gamma, const float* beta, float* y);
+// Small ops (exec_ops.cc; layer_norm is in exec_simd.h).
 void gelu_inplace(float* x, int n);
 void softmax_inplace(float* x, int n);
 // Gates of one router row: softmax(logits / temperature), the top_k largest kept (ties to the

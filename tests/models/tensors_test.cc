@@ -65,7 +65,9 @@ TEST(Tensors, ContextPositionsCoverEveryContextToken) {
   auto c = tiny_like();
   c.n_frames = 3;
   for (const auto& t : tensor_list(c))
-    if (std::string(t.name) == "ctx.pos") EXPECT_EQ(t.shape[0], c.n_views * 3 * 4 + 2);
+    if (std::string(t.name) == "ctx.pos") {
+      EXPECT_EQ(t.shape[0], c.n_views * 3 * 4 + 2);
+    }
 }
 
 TEST(Tensors, StatisticsAreNotParameters) {

@@ -103,7 +103,9 @@ TEST_P(ForcedRouting, ExpertCountsAreExact) {
       EXPECT_EQ(s.computed_tokens,
                 GetParam().dense ? chunks * rows_per_chunk : s.context_tokens + s.action_tokens);
       EXPECT_EQ(s.weight_bytes, calls * expert_bytes(m.weights(), c, l, e));
-      if (calls) EXPECT_GT(s.ns, 0u);
+      if (calls) {
+        EXPECT_GT(s.ns, 0u);
+      }
     }
 }
 

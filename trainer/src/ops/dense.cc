@@ -9,10 +9,9 @@ namespace smodp::trainer {
 
 template <class T>
 void Linear<T>::forward(const LinearParams<T>& p, const Mat<T>& x, Mat<T>& y) {
-  CMatMap<T> w(p.w, p.out, p.in);
   y.resize(x.rows(), p.out);
-  gemm(static_cast<int>(x.rows()), p.out, p.in, x.data(), p.in, false, w.data(), p.in, true,
-       y.data(), p.out, false);
+  gemm(static_cast<int>(x.rows()), p.out, p.in, x.data(), p.in, false, p.w, p.in, true, y.data(),
+       p.out, false);
   if (p.b) y.rowwise() += Eigen::Map<const RowVec<T>>(p.b, p.out);
 }
 
