@@ -90,9 +90,11 @@ TEST(Normalize, ActionRoundTripAndConstantDimension) {
   EXPECT_FLOAT_EQ(normalize_action(2.0f, 0.0f, 4.0f), 0.0f);
   EXPECT_FLOAT_EQ(normalize_action(4.0f, 0.0f, 4.0f), 1.0f);
   EXPECT_NEAR(denormalize_action(normalize_action(1.3f, -2.0f, 3.0f), -2.0f, 3.0f), 1.3f, 1e-6);
-  // A constant dimension is centred, not scaled.
+  // A constant dimension is centred, not scaled, and the policy outputs the constant whatever
+  // the model predicts there.
   EXPECT_FLOAT_EQ(normalize_action(0.7f, 0.5f, 0.5f), 0.2f);
-  EXPECT_FLOAT_EQ(denormalize_action(0.2f, 0.5f, 0.5f), 0.7f);
+  EXPECT_FLOAT_EQ(denormalize_action(0.2f, 0.5f, 0.5f), 0.5f);
+  EXPECT_FLOAT_EQ(denormalize_action(-0.9f, 0.5f, 0.5f), 0.5f);
   EXPECT_FLOAT_EQ(normalize_proprio(3.0f, 1.0f, 0.0f), 2.0f);
 }
 

@@ -338,7 +338,7 @@ Outputs run(const models::Checkpoint& ck, const Inputs& in, const Options& opts)
     for (int j = 0; j < A; ++j) {
       const double r = static_cast<double>(hi[j]) - lo[j];
       const double v = x[i * A + j];
-      out.actions[i * A + j] = r < 1e-4 ? v + 0.5 * (lo[j] + hi[j]) : (v + 1) * 0.5 * r + lo[j];
+      out.actions[i * A + j] = r < 1e-4 ? 0.5 * (lo[j] + hi[j]) : (v + 1) * 0.5 * r + lo[j];
     }
   return out;
 }

@@ -14,10 +14,10 @@ bool run_expert(const Suite& s, int task, int state, int* steps = nullptr) {
   SimEnv env(s.tasks[task], 0);
   env.reset(initial_state(s, task, state));
   ScriptedExpert ex(s.tasks[task], 17 + state);
-  float a[7];
+  float a[7], run[7];
   while (!env.done()) {
-    ex.act(env, a);
-    env.step(a);
+    ex.act(env, a, run);  // run as the collector does: the command plus the motion noise
+    env.step(run);
   }
   if (steps) *steps = env.steps();
   return env.success();
@@ -66,6 +66,31 @@ TEST(Expert, SolvesLongTasks) {
   const auto s = make_suite("long");
   for (size_t t = 0; t < 3; ++t)
     EXPECT_TRUE(run_expert(s, static_cast<int>(t), 0)) << s.tasks[t].name;
+}
+
+// Demonstrations record the expert's command and execute it with the motion noise: two seeds
+// give the same labels on the same state and different executed motions.
+TEST(Expert, LabelsCarryNoMotionNoise) {
+  const auto s = make_suite("multi");
+  SimEnv env(s.tasks[0], 0);
+  env.reset(initial_state(s, 0, 0));
+  ScriptedExpert a(s.tasks[0], 1, 0.05f), b(s.tasks[0], 2, 0.05f), clean(s.tasks[0], 3, 0.0f);
+  int differ = 0;
+  for (int step = 0; step < 20; ++step) {
+    float ca[7], ra[7], cb[7], rb[7], cc[7], rc[7];
+    a.act(env, ca, ra);
+    b.act(env, cb, rb);
+    clean.act(env, cc, rc);
+    for (int i = 0; i < 7; ++i) {
+      ASSERT_EQ(ca[i], cb[i]) << "step " << step << " dim " << i;
+      ASSERT_EQ(ca[i], cc[i]) << "step " << step << " dim " << i;
+      ASSERT_EQ(cc[i], rc[i]);  // no noise: executed is the command
+    }
+    for (int i = 0; i < 3; ++i) differ += ra[i] != rb[i];
+    for (int i = 3; i < 7; ++i) EXPECT_EQ(ra[i], ca[i]);  // noise moves position only
+    env.step(ra);
+  }
+  EXPECT_GT(differ, 30);
 }
 
 TEST(Env, DoingNothingDoesNotSucceed) {

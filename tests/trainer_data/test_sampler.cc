@@ -50,7 +50,8 @@ TEST(Stats, MatchTheData) {
     EXPECT_NEAR(f.stats.proprio_std[j], std::sqrt(var_t + var_d), 1e-5);
   }
   EXPECT_NEAR(f.stats.proprio_mean[7], 0.04, 1e-6);
-  EXPECT_NEAR(f.stats.proprio_std[7], 0.0, 1e-6);  // constant: normalize_proprio centres it
+  // Constant in the data: stored as the floor, so a run-time deviation is not blown up.
+  EXPECT_EQ(f.stats.proprio_std[7], models::kProprioStdFloor);
   // Image statistics over every frame (60 <= 256): the pixel pattern's mean and std.
   double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
   for (int d = 0; d < 3; ++d)

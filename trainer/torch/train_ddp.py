@@ -130,7 +130,8 @@ class Demos:
         pr = np.concatenate([d["proprio"] for d in self.demos])
         ac = np.concatenate([d["actions"] for d in self.demos])
         self.stats = {"image_mean": px.mean(0), "image_std": np.maximum(px.std(0), 1e-3),
-                      "proprio_mean": pr.mean(0), "proprio_std": pr.std(0),
+                      "proprio_mean": pr.mean(0),
+                      "proprio_std": np.maximum(pr.std(0), model_mod.KPROPRIO_STD_FLOOR),
                       "action_min": ac.min(0), "action_max": ac.max(0)}
 
     def batch(self, idx, gen):

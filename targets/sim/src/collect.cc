@@ -39,10 +39,10 @@ bool record(const Task& task, const InitialState& init, int image_size, uint64_t
   env.reset(init);
   ScriptedExpert expert(task, seed, noise);
   Observation o;
-  float a[7];
+  float a[7], run[7];
   while (!env.done()) {
     env.observe(&o);
-    expert.act(env, a);
+    expert.act(env, a, run);
     ep->agentview.insert(ep->agentview.end(), o.agentview.begin(), o.agentview.end());
     ep->eye_in_hand.insert(ep->eye_in_hand.end(), o.eye_in_hand.begin(), o.eye_in_hand.end());
     ep->joint_states.insert(ep->joint_states.end(), o.joint_states, o.joint_states + 7);
@@ -50,7 +50,7 @@ bool record(const Task& task, const InitialState& init, int image_size, uint64_t
     ep->ee_states.insert(ep->ee_states.end(), o.ee_states, o.ee_states + 6);
     ep->actions.insert(ep->actions.end(), a, a + 7);
     ep->skill.push_back(expert.skill());
-    env.step(a);
+    env.step(run);
   }
   ep->length = static_cast<int>(ep->skill.size());
   return env.success();

@@ -12,6 +12,7 @@ constexpr double kGraspOffset = 0.048;  // hand above the object's centre when g
 constexpr double kTolerance = 0.006;
 constexpr int kCloseSteps = 8;
 constexpr int kOpenSteps = 6;
+constexpr double kPositionGain = 0.5;
 
 double wrap(double a) {
   while (a > M_PI) a -= 2 * M_PI;
@@ -47,10 +48,11 @@ double ScriptedExpert::gauss() {
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * M_PI * u2);
 }
 
-void ScriptedExpert::act(const SimEnv& env, float action[7]) {
+void ScriptedExpert::act(const SimEnv& env, float action[7], float executed[7]) {
   std::fill(action, action + 7, 0.0f);
   if (finished()) {
     action[6] = -1.0f;
+    if (executed) std::copy(action, action + 7, executed);
     return;
   }
   last_skill_ = goal_ * 4 + phase_;
@@ -119,14 +121,22 @@ void ScriptedExpert::act(const SimEnv& env, float action[7]) {
       break;
     }
   }
-  // A proportional controller on position and yaw, saturated at the action bounds.
+  // A proportional controller on position and yaw, saturated at the action bounds. Half the
+  // remaining distance per step near a target: the command then falls off over a few steps,
+  // which an imitating policy can read from the images, instead of dropping from full speed to
+  // zero in one step.
   for (int i = 0; i < 3; ++i) {
-    const double a = (target[i] - hand[i]) / kPositionScale;
-    action[i] = static_cast<float>(std::clamp(a + noise_ * gauss(), -1.0, 1.0));
+    const double a = kPositionGain * (target[i] - hand[i]) / kPositionScale;
+    action[i] = static_cast<float>(std::clamp(a, -1.0, 1.0));
   }
   action[5] =
       static_cast<float>(std::clamp(wrap(yaw_target_ - hand_yaw) / kRotationScale, -1.0, 1.0));
   action[6] = close ? 1.0f : -1.0f;
+  if (executed) {
+    std::copy(action, action + 7, executed);
+    for (int i = 0; i < 3; ++i)
+      executed[i] = static_cast<float>(std::clamp(action[i] + noise_ * gauss(), -1.0, 1.0));
+  }
 }
 
 }  // namespace smodp::sim

@@ -87,8 +87,13 @@ std::string scene_xml(const Task& task, int image_size) {
        "0.5\"/>\n";
   x += "    <geom name=\"floor\" type=\"plane\" pos=\"0 0 -0.6\" size=\"2 2 0.1\" rgba=\"0.25 0.25 "
        "0.28 1\"/>\n";
+  // The table is drawn as a box but collides as a plane at its top: MuJoCo's box-box test
+  // now and then reports a resting block half a metre deep in the table and launches it
+  // off the table; plane contacts do not. Group 3 is not drawn.
   x += "    <geom name=\"table\" type=\"box\" pos=\"0 0 -0.02\" size=\"0.34 0.28 0.02\" "
-       "rgba=\"0.72 0.6 0.45 1\"/>\n";
+       "contype=\"0\" conaffinity=\"0\" rgba=\"0.72 0.6 0.45 1\"/>\n";
+  x += "    <geom name=\"table_top\" type=\"plane\" pos=\"0 0 0\" size=\"0.34 0.28 0.01\" "
+       "group=\"3\" rgba=\"0 0 0 0\"/>\n";
   x += "    <camera name=\"agentview\" pos=\"0 -0.62 0.52\" xyaxes=\"1 0 0 0 0.604 0.797\" "
        "fovy=\"55\"/>\n";
   x += "    <body name=\"hand_target\" mocap=\"true\" pos=\"0 -0.05 0.2\"/>\n";

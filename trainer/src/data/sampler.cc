@@ -126,7 +126,8 @@ NormStats compute_stats(const TrainingSet& set, int max_frames) {
   for (int j = 0; j < p; ++j) {
     const double m = ps[j] / frames;
     s.proprio_mean.push_back(static_cast<float>(m));
-    s.proprio_std.push_back(static_cast<float>(std::sqrt(std::max(pq[j] / frames - m * m, 0.0))));
+    const double sd = std::sqrt(std::max(pq[j] / frames - m * m, 0.0));
+    s.proprio_std.push_back(std::max(static_cast<float>(sd), models::kProprioStdFloor));
   }
   return s;
 }

@@ -15,6 +15,7 @@ from .tensors import STATISTIC, tensor_list
 
 LN_EPS = 1e-5
 KMIN_PROPRIO_STD = 1e-6
+KPROPRIO_STD_FLOOR = 1e-2  # the smallest std statistics from data store
 KMIN_ACTION_RANGE = 1e-4
 
 
@@ -428,4 +429,6 @@ class SMoDP(nn.Module):
     def denormalize(self, x):
         lo, hi = self.norm.action_min, self.norm.action_max
         rng = hi - lo
-        return torch.where(rng < KMIN_ACTION_RANGE, x + 0.5 * (lo + hi), (x + 1.0) * 0.5 * rng + lo)
+        # A dimension the demonstrations never varied is output as that constant.
+        return torch.where(rng < KMIN_ACTION_RANGE, (0.5 * (lo + hi)).expand_as(x),
+                           (x + 1.0) * 0.5 * rng + lo)

@@ -10,12 +10,15 @@ namespace smodp::sim {
 
 class ScriptedExpert {
  public:
-  // `noise` is the standard deviation of Gaussian noise added to the motion commands, for
-  // varied demonstrations; the seed makes it reproducible.
+  // `noise` is the standard deviation of Gaussian noise added to the executed position
+  // commands, for varied demonstrations; the seed makes it reproducible.
   ScriptedExpert(const Task& task, uint64_t seed, float noise = 0.05f);
 
-  // The next action for the environment's current state.
-  void act(const SimEnv& env, float action[7]);
+  // The next action for the environment's current state. `command` is what the expert intends
+  // (the label a demonstration records); `executed`, if given, is that command with the motion
+  // noise added (what the collector sends, so demonstrations visit states slightly off the
+  // expert's path and record how it comes back, without the noise itself in the labels).
+  void act(const SimEnv& env, float command[7], float executed[7] = nullptr);
   // Index into task.skill_labels() of the skill the last act() executed.
   int skill() const { return last_skill_; }
   bool finished() const { return goal_ >= static_cast<int>(task_.goals.size()); }
