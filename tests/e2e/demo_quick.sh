@@ -12,4 +12,11 @@ done
 "$smodp" verify "$out/policy_int8.smodp"
 # success_rate is the first key of the evaluation JSON, as users parse it.
 head -c 40 "$out/eval_int8.json" | grep -q '"success_rate"' || { echo "eval JSON layout"; exit 1; }
+# The same policy from one of the demonstrations' own initial states, as a user checks
+# memorisation; the JSON says which states ran.
+"$smodp" eval --model "$out/policy_int8.smodp" --training-states --episodes 1 --tasks 0 \
+  --workers 1 --quiet --json "$out/eval_training_states.json"
+grep -q '"initial_states": "training"' "$out/eval_training_states.json" ||
+  { echo "eval --training-states"; exit 1; }
+grep -q '"initial_states": "evaluation"' "$out/eval_int8.json" || { echo "eval states"; exit 1; }
 echo "1 passed, 0 failed"

@@ -30,6 +30,9 @@ int run_eval(int argc, char** argv) {
   app.add_option("--suite", o.suite, "multi, long or ood")->capture_default_str();
   app.add_option("--episodes", o.episodes, "episodes per task (initial states 0..N-1, N <= 50)")
       ->capture_default_str();
+  app.add_flag("--training-states", o.training_states,
+               "run from the states sim collect records demonstrations from (50, 51, ...) "
+               "instead of the evaluation states: tells memorisation from generalisation");
   app.add_option("--tasks", o.tasks, "task indices (default: all)");
   app.add_option("--workers", o.workers, "parallel episode processes (0: one per core)")
       ->capture_default_str();

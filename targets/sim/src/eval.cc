@@ -129,6 +129,7 @@ std::string EvalResult::to_json() const {
   j["episodes"] = episodes;
   j["successes"] = successes;
   j["unstable_episodes"] = unstable_episodes;
+  j["initial_states"] = training_states ? "training" : "evaluation";
   j["seconds"] = seconds;
   j["chunks"] = chunks;
   j["act_ms_median"] = act_ms_median;
@@ -169,8 +170,9 @@ EvalResult evaluate(const EvalOptions& o) {
     check_model(probe->config(), o.model);
   }
   std::vector<Job> jobs;
+  const int first_state = o.training_states ? kInitialStatesPerTask : 0;
   for (int e = 0; e < o.episodes; ++e)
-    for (int t : tasks) jobs.push_back({t, e});
+    for (int t : tasks) jobs.push_back({t, first_state + e});
   int workers = o.workers > 0 ? o.workers : static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
   workers = std::max(1, std::min<int>(workers, static_cast<int>(jobs.size())));
   const std::string sheet_dir = o.contact_sheet.empty() ? "" : o.contact_sheet + ".parts";
@@ -226,6 +228,7 @@ EvalResult evaluate(const EvalOptions& o) {
   }
   ::close(fds[1]);
   EvalResult res;
+  res.training_states = o.training_states;
   std::vector<TaskResult> per(suite.tasks.size());
   std::vector<double> act_ms;
   std::string buf;

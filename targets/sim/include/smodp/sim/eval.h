@@ -12,6 +12,9 @@ struct EvalOptions {
   std::string model;  // .smodp file
   std::string suite = "multi";
   int episodes = 10;       // per task, initial states 0 .. episodes-1 (at most 50)
+  // Training states instead: states kInitialStatesPerTask + 0 .. episodes-1, the ones
+  // `sim collect` records demonstrations from (memorisation against generalisation).
+  bool training_states = false;
   std::vector<int> tasks;  // empty: every task
   int workers = 0;         // 0: one per core
   bool fp32 = false;       // require a float32 model (the verification path)
@@ -34,6 +37,7 @@ struct EvalResult {
   int episodes = 0, successes = 0;
   // Episodes ended early because the physics diverged (counted as failures).
   int unstable_episodes = 0;
+  bool training_states = false;  // run from the demonstrations' states (EvalOptions)
   std::vector<TaskResult> tasks;
   double seconds = 0;
   double act_ms_median = 0;  // policy latency per chunk, over all chunks
