@@ -183,8 +183,10 @@ int demo(const DemoOptions& o) {
   co.progress = false;
   sim::collect(co);
 
+  char minutes_text[32];
+  std::snprintf(minutes_text, sizeof(minutes_text), "%g", o.train_minutes);
   banner(2, n, "training config " + o.config + " (at most " + std::to_string(o.steps) +
-                   " steps or " + std::to_string(o.train_minutes) + " minutes)");
+                   " steps or " + minutes_text + " minutes)");
   trainer::TrainOptions to;
   to.config = o.config;
   to.data = {data};
