@@ -11,7 +11,7 @@ namespace smodp::sim {
 struct EvalOptions {
   std::string model;  // .smodp file
   std::string suite = "multi";
-  int episodes = 10;       // per task, initial states 0 .. episodes-1 (at most 50)
+  int episodes = 10;  // per task, initial states 0 .. episodes-1 (at most 50)
   // Training states instead: states kInitialStatesPerTask + 0 .. episodes-1, the ones
   // `sim collect` records demonstrations from (memorisation against generalisation).
   bool training_states = false;
