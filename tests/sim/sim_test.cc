@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 
 #include "smodp/sim/env.h"
 #include "smodp/sim/expert.h"
@@ -46,6 +47,38 @@ TEST(InitialStates, AreFixedAndDistinct) {
   const auto a = initial_state(s, 0, 3), b = initial_state(s, 0, 3), c = initial_state(s, 0, 4);
   EXPECT_EQ(a.object_xy_yaw, b.object_xy_yaw);
   EXPECT_NE(a.object_xy_yaw, c.object_xy_yaw);
+}
+
+// LIBERO-like initial regions: across a task's states every item stays within a few
+// centimetres of one place, items never overlap, and each state sits on the table.
+TEST(InitialStates, StayInEachItemsRegionWithoutOverlap) {
+  for (const auto& name : suite_names()) {
+    const auto s = make_suite(name);
+    for (size_t t = 0; t < s.tasks.size(); ++t) {
+      const auto first = initial_state(s, static_cast<int>(t), 0);
+      for (int k = 0; k < 60; ++k) {
+        const auto st = initial_state(s, static_cast<int>(t), k);
+        std::vector<float> xy;
+        for (const auto* v : {&st.receptacle_xy_yaw, &st.object_xy_yaw})
+          for (size_t i = 0; i < v->size(); i += 3) xy.insert(xy.end(), {(*v)[i], (*v)[i + 1]});
+        std::vector<float> xy0;
+        for (const auto* v : {&first.receptacle_xy_yaw, &first.object_xy_yaw})
+          for (size_t i = 0; i < v->size(); i += 3) xy0.insert(xy0.end(), {(*v)[i], (*v)[i + 1]});
+        ASSERT_EQ(xy.size(), xy0.size());
+        for (size_t i = 0; i < xy.size(); i += 2) {
+          // Two states differ by at most twice the +-2.5 cm region per axis.
+          EXPECT_LE(std::fabs(xy[i] - xy0[i]), 0.0501f) << s.tasks[t].name << " state " << k;
+          EXPECT_LE(std::fabs(xy[i + 1] - xy0[i + 1]), 0.0501f) << s.tasks[t].name;
+          EXPECT_LE(std::fabs(xy[i]), 0.19f);
+          EXPECT_GE(xy[i + 1], -0.13f);
+          EXPECT_LE(xy[i + 1], 0.15f);
+          for (size_t j = 0; j < i; j += 2)
+            EXPECT_GT(std::hypot(xy[i] - xy[j], xy[i + 1] - xy[j + 1]), 0.05f)
+                << s.tasks[t].name << " state " << k << ": items " << i / 2 << ", " << j / 2;
+        }
+      }
+    }
+  }
 }
 
 TEST(Expert, SolvesMultiTasks) {

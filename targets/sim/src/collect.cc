@@ -15,6 +15,7 @@
 #include <set>
 #include <stdexcept>
 
+#include "progress_line.h"
 #include "sim_random.h"
 #include "smodp/sim/env.h"
 #include "smodp/sim/expert.h"
@@ -280,14 +281,15 @@ CollectResult collect(const CollectOptions& o) {
   int done = 0;
   char buf[64];
   ssize_t n;
+  ProgressLine progress(o.progress, total);
   while ((n = ::read(pipe_fd[0], buf, sizeof(buf))) > 0) {
-    done += static_cast<int>(n);
-    if (o.progress) {
+    for (ssize_t i = 0; i < n; ++i) {
+      ++done;
       const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const int w = 30, filled = total ? w * done / total : w;
-      std::fprintf(stderr, "\rsim collect %s: [%s%s] %d/%d demos  %.0f s", o.suite.c_str(),
-                   std::string(filled, '#').c_str(), std::string(w - filled, '.').c_str(), done,
-                   total, s);
+      progress.update(done, "sim collect %s: [%s%s] %d/%d demos  %.0f s", o.suite.c_str(),
+                      std::string(filled, '#').c_str(), std::string(w - filled, '.').c_str(), done,
+                      total, s);
     }
   }
   ::close(pipe_fd[0]);
@@ -297,7 +299,7 @@ CollectResult collect(const CollectOptions& o) {
     ::waitpid(p, &status, 0);
     failed = failed || !WIFEXITED(status) || WEXITSTATUS(status) != 0;
   }
-  if (o.progress) std::fprintf(stderr, "\n");
+  progress.finish();
   if (failed) throw std::runtime_error("sim collect: a worker failed (see above)");
 
   CollectResult res;

@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
+#include "progress_line.h"
 #include "smodp/sdk/policy_runner.h"
 #include "smodp/sim/dds_robot.h"
 
@@ -78,6 +79,7 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
   std::unique_ptr<SimEnv> env;
   int env_task = -1, done = 0, succ = 0;
   const size_t total = static_cast<size_t>(o.episodes) * tasks.size();
+  ProgressLine progress(o.progress, static_cast<int>(total));
   for (int e = d.first_episode; e < d.first_episode + o.episodes; ++e) {
     for (int t : tasks) {
       if (t != env_task) {
@@ -97,13 +99,12 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
       res.episode_task.push_back(t);
       res.episode_index.push_back(e);
       res.episodes.push_back(std::move(ep));
-      if (o.progress)
-        std::fprintf(stderr, "\reval %s via DDS: %d/%zu episodes, %d successes  %.0f s",
-                     o.suite.c_str(), done, total, succ,
-                     std::chrono::duration<double>(Clock::now() - t0).count());
+      progress.update(done, "eval %s via DDS: %d/%zu episodes, %d successes  %.0f s",
+                      o.suite.c_str(), done, total, succ,
+                      std::chrono::duration<double>(Clock::now() - t0).count());
     }
   }
-  if (o.progress) std::fprintf(stderr, "\n");
+  progress.finish();
   for (int t : tasks) {
     TaskResult tr = per[t];
     tr.name = suite.tasks[t].name;

@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "contact_sheet.h"
+#include "progress_line.h"
 #include "sim_random.h"
 #include "smodp/models/text_encoder.h"
 #include "smodp/sdk/policy_runner.h"
@@ -235,6 +236,7 @@ EvalResult evaluate(const EvalOptions& o) {
   char tmp[4096];
   ssize_t n;
   int done = 0;
+  ProgressLine progress(o.progress, static_cast<int>(jobs.size()));
   while ((n = ::read(fds[0], tmp, sizeof(tmp))) > 0) {
     buf.append(tmp, static_cast<size_t>(n));
     size_t nl;
@@ -248,13 +250,11 @@ EvalResult evaluate(const EvalOptions& o) {
       tr.mean_steps += j["steps"].get<int>();
       for (double x : j["act_ms"]) act_ms.push_back(x);
       ++done;
-      if (o.progress) {
-        const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-        int succ = 0;
-        for (const auto& p : per) succ += p.successes;
-        std::fprintf(stderr, "\reval %s: %d/%zu episodes, %d successes (%.0f%%)  %.0f s",
-                     o.suite.c_str(), done, jobs.size(), succ, 100.0 * succ / done, s);
-      }
+      const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+      int succ = 0;
+      for (const auto& p : per) succ += p.successes;
+      progress.update(done, "eval %s: %d/%zu episodes, %d successes (%.0f%%)  %.0f s",
+                      o.suite.c_str(), done, jobs.size(), succ, 100.0 * succ / done, s);
     }
   }
   ::close(fds[0]);
@@ -264,7 +264,7 @@ EvalResult evaluate(const EvalOptions& o) {
     ::waitpid(p, &st, 0);
     failed = failed || !WIFEXITED(st) || WEXITSTATUS(st) != 0;
   }
-  if (o.progress) std::fprintf(stderr, "\n");
+  progress.finish();
   if (failed) throw std::runtime_error("eval: a worker failed (see above)");
   for (int t : tasks) {
     TaskResult tr = per[t];

@@ -94,8 +94,8 @@ std::string scene_xml(const Task& task, int image_size) {
        "contype=\"0\" conaffinity=\"0\" rgba=\"0.72 0.6 0.45 1\"/>\n";
   x += "    <geom name=\"table_top\" type=\"plane\" pos=\"0 0 0\" size=\"0.34 0.28 0.01\" "
        "group=\"3\" rgba=\"0 0 0 0\"/>\n";
-  x += "    <camera name=\"agentview\" pos=\"0 -0.62 0.52\" xyaxes=\"1 0 0 0 0.604 0.797\" "
-       "fovy=\"55\"/>\n";
+  x += "    <camera name=\"agentview\" pos=\"0 -0.456 0.549\" xyaxes=\"1 0 0 0 0.762 0.648\" "
+       "fovy=\"45\"/>\n";
   x += "    <body name=\"hand_target\" mocap=\"true\" pos=\"0 -0.05 0.2\"/>\n";
   x +=
       "    <body name=\"hand\" pos=\"0 -0.05 0.2\">\n"

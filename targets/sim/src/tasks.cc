@@ -9,6 +9,14 @@
 namespace smodp::sim {
 namespace {
 
+// Where items may stand (their centres), the free gap between two items, and how far an
+// initial state moves an item from its task's nominal place.
+constexpr float kTableX[2] = {-0.19f, 0.19f};
+constexpr float kTableY[2] = {-0.13f, 0.15f};
+constexpr float kItemGap = 0.02f;
+constexpr float kJitterXY = 0.025f;
+constexpr float kJitterYaw = 0.3f;
+
 struct Colour {
   const char* name;
   float rgba[4];
@@ -186,29 +194,68 @@ Suite make_suite(const std::string& name) {
 
 InitialState initial_state(const Suite& suite, int task, int index) {
   const Task& t = suite.tasks.at(static_cast<size_t>(task));
-  Rng rng(hash_seed(suite.name, static_cast<uint64_t>(task), static_cast<uint64_t>(index)));
   struct Disc {
     float x, y, r;
   };
-  std::vector<Disc> placed;
-  auto place = [&](float radius, std::vector<float>& out) {
-    for (int attempt = 0; attempt < 2000; ++attempt) {
-      const float x = rng.uniform(-0.19f, 0.19f), y = rng.uniform(-0.13f, 0.15f);
-      bool ok = true;
-      for (const auto& d : placed) ok = ok && std::hypot(x - d.x, y - d.y) > d.r + radius + 0.02f;
-      if (ok) {
-        placed.push_back({x, y, radius});
-        out.insert(out.end(), {x, y, rng.uniform(-0.4f, 0.4f)});
-        return;
-      }
-    }
-    throw std::runtime_error("initial_state: cannot place every item of task " + t.name);
-  };
-  InitialState s;
   // Receptacles first: they are the largest.
+  std::vector<float> radii;
   for (const auto& r : t.receptacles)
-    place(std::hypot(r.half[0], r.half[1]) + (r.wall > 0 ? 0.01f : 0.0f), s.receptacle_xy_yaw);
-  for (const auto& o : t.objects) place(std::hypot(o.half[0], o.half[1]), s.object_xy_yaw);
+    radii.push_back(std::hypot(r.half[0], r.half[1]) + (r.wall > 0 ? 0.01f : 0.0f));
+  for (const auto& o : t.objects) radii.push_back(std::hypot(o.half[0], o.half[1]));
+  auto apart = [](const std::vector<Disc>& placed, float x, float y, float r, float gap) {
+    for (const auto& d : placed)
+      if (std::hypot(x - d.x, y - d.y) <= d.r + r + gap) return false;
+    return true;
+  };
+  // The task's layout: one nominal (x, y, yaw) per item, seeded by the task alone. Items sit
+  // up to kJitterXY further apart than a state needs, so the all-nominal state is valid.
+  Rng layout_rng(hash_seed(suite.name, static_cast<uint64_t>(task), ~0ULL));
+  std::vector<Disc> nominal;
+  std::vector<float> nominal_yaw;
+  // Placing items one by one can corner itself (a plate in the middle leaves no room for the
+  // second): then the whole layout is drawn again. A crowded scene (the `long` suite's seven
+  // items) may need a smaller extra gap; the jittered draws below then redraw more often.
+  for (int layout = 0; layout < 1500 && nominal.size() < radii.size(); ++layout) {
+    const float slack = kJitterXY * static_cast<float>(2 - layout / 500) / 2;
+    nominal.clear(), nominal_yaw.clear();
+    for (float r : radii) {
+      bool ok = false;
+      for (int attempt = 0; attempt < 200 && !ok; ++attempt) {
+        const float x = layout_rng.uniform(kTableX[0] + kJitterXY, kTableX[1] - kJitterXY);
+        const float y = layout_rng.uniform(kTableY[0] + kJitterXY, kTableY[1] - kJitterXY);
+        if ((ok = apart(nominal, x, y, r, kItemGap + slack))) {
+          nominal.push_back({x, y, r});
+          nominal_yaw.push_back(layout_rng.uniform(-0.4f, 0.4f));
+        }
+      }
+      if (!ok) break;
+    }
+  }
+  if (nominal.size() < radii.size())
+    throw std::runtime_error("initial_state: cannot lay out every item of task " + t.name);
+  // The state: every item moved within +-kJitterXY and +-kJitterYaw of its nominal place, as
+  // LIBERO's per-object initial regions do; a draw that overlaps is redrawn.
+  Rng rng(hash_seed(suite.name, static_cast<uint64_t>(task), static_cast<uint64_t>(index)));
+  std::vector<Disc> placed;
+  std::vector<float> yaw;
+  for (int draw = 0; draw < 100 && placed.size() < nominal.size(); ++draw) {
+    placed.clear(), yaw.clear();
+    for (size_t i = 0; i < nominal.size(); ++i) {
+      const float x = nominal[i].x + rng.uniform(-kJitterXY, kJitterXY);
+      const float y = nominal[i].y + rng.uniform(-kJitterXY, kJitterXY);
+      const float a = nominal_yaw[i] + rng.uniform(-kJitterYaw, kJitterYaw);
+      if (!apart(placed, x, y, nominal[i].r, kItemGap)) break;
+      placed.push_back({x, y, nominal[i].r});
+      yaw.push_back(a);
+    }
+  }
+  if (placed.size() < nominal.size()) placed = nominal, yaw = nominal_yaw;
+  InitialState s;
+  const size_t n_rec = t.receptacles.size();
+  for (size_t i = 0; i < placed.size(); ++i) {
+    auto& out = i < n_rec ? s.receptacle_xy_yaw : s.object_xy_yaw;
+    out.insert(out.end(), {placed[i].x, placed[i].y, yaw[i]});
+  }
   return s;
 }
 
