@@ -4,7 +4,11 @@ set -euo pipefail
 smodp=$1
 out=$2
 rm -rf "$out"
-"$smodp" demo --quick --out "$out"
+"$smodp" demo --quick --out "$out" 2>"$out.stderr" || { cat "$out.stderr"; exit 1; }
+# Into a file, progress comes as whole lines (about one per 5 % of the work), not redraws.
+if grep -q $'\r' "$out.stderr"; then echo "progress redraws in a log"; exit 1; fi
+[ "$(grep -c '^sim collect' "$out.stderr")" -le 21 ] || { echo "progress lines"; exit 1; }
+[ "$(grep -c '^eval multi' "$out.stderr")" -le 42 ] || { echo "eval progress lines"; exit 1; }
 for f in summary.json eval_fp32.json eval_int8.json policy_fp32.smodp policy_int8.smodp \
          contact_sheet.png train/losses.csv train/loss_curve.png data/annotations.json; do
   [ -s "$out/$f" ] || { echo "missing $out/$f"; exit 1; }
