@@ -10,6 +10,7 @@
 #include "smodp/fb/smodp_model_generated.h"
 #include "smodp/models/config_json.h"
 #include "smodp/models/crc32c.h"
+#include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/memory_plan.h"
 #include "smodp/runtime/model.h"
@@ -28,13 +29,9 @@ bool quantized(const models::TensorSpec& s, Quantize q) {
   return q == Quantize::kAll || (q == Quantize::kExperts && s.is_expert());
 }
 
-uint32_t row_stride_for(int64_t in) {
-  return static_cast<uint32_t>((in + kAlign - 1) / kAlign * kAlign);
-}
-
 uint64_t file_bytes_of(const models::TensorSpec& s, Quantize q) {
   if (quantized(s, q))
-    return static_cast<uint64_t>(s.shape[0]) * row_stride_for(s.shape[1]) + 4 * s.shape[0];
+    return models::i8_data_bytes(s.shape[0], models::i8_row_stride(s.shape[1])) + 4 * s.shape[0];
   return 4 * static_cast<uint64_t>(s.numel());
 }
 
@@ -206,16 +203,21 @@ ConvertResult convert(const models::Checkpoint& ck, const ConvertOptions& o) {
     flatbuffers::Offset<fb::Tensor> t;
     if (quantized(s, o.quantize)) {
       const int64_t out = s.shape[0], in = s.shape[1];
-      const uint32_t stride = row_stride_for(in);
-      const size_t n = static_cast<size_t>(out) * stride;
+      const uint32_t stride = models::i8_row_stride(in);
+      const size_t n = static_cast<size_t>(models::i8_data_bytes(out, stride));
       std::vector<float> scales(static_cast<size_t>(out));
       b.ForceVectorAlignment(n, 1, kAlign);
       const auto data = b.CreateUninitializedVector(n, 1, &buf);
+      // Each row is quantised on its own, then scattered into the interleaved layout
+      // (models/int8_layout.h); padding channels and inputs stay zero.
+      std::memset(buf, 0, n);
+      std::vector<int8_t> row(stride);
       double err_sq = 0.0, ref_sq = 0.0, max_abs = 0.0;
-      for (int64_t r = 0; r < out; ++r)
-        scales[r] =
-            quantize_row(w + r * in, in, stride, reinterpret_cast<int8_t*>(buf) + r * stride,
-                         &err_sq, &ref_sq, &max_abs);
+      for (int64_t r = 0; r < out; ++r) {
+        scales[r] = quantize_row(w + r * in, in, stride, row.data(), &err_sq, &ref_sq, &max_abs);
+        for (int64_t i = 0; i < in; ++i)
+          buf[models::i8_offset(r, i, stride)] = static_cast<uint8_t>(row[i]);
+      }
       // `buf` is only valid until the builder's next write.
       const uint32_t data_crc = models::crc32c(0, buf, n);
       const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);

@@ -11,7 +11,8 @@ namespace {
 
 uint64_t bytes_of(const TensorRef& t) {
   if (t.type == TensorType::kF32) return t.data_bytes;
-  return static_cast<uint64_t>(t.shape[0]) * (t.row_stride + 4);  // rows and their scales
+  // The stored channels (padded to blocks of 16) and one scale per channel.
+  return t.data_bytes + static_cast<uint64_t>(t.shape[0]) * 4;
 }
 
 // Weight bytes and MACs of one phase; each tensor's bytes are counted once per phase.

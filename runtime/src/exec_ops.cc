@@ -126,8 +126,9 @@ struct LinearJob {
 
 void linear_part(void* ctx, int part, int parts) {
   const LinearJob& j = *static_cast<const LinearJob*>(ctx);
+  // int8 weights are stored in blocks of 16 output channels, and a part starts on a block.
   int o0, o1;
-  split_range(j.out, part, parts, 4, &o0, &o1);
+  split_range(j.out, part, parts, j.t->type == TensorType::kF32 ? 4 : 16, &o0, &o1);
   if (o0 >= o1) return;
   const float* bias = j.bias ? j.bias + o0 : nullptr;
   if (j.t->type == TensorType::kF32)

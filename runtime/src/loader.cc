@@ -6,6 +6,7 @@
 #include "loader_config.h"
 #include "smodp/fb/smodp_model_generated.h"
 #include "smodp/models/crc32c.h"
+#include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/model.h"
 
@@ -145,10 +146,14 @@ struct TensorCheck {
                              spec.name, static_cast<unsigned long long>(stride),
                              static_cast<unsigned long long>(kDataAlignment),
                              static_cast<unsigned long long>(in));
-      if (out > bytes / stride || out * stride != bytes)
+      // Channels are stored in whole blocks of 16 (models/int8_layout.h).
+      const uint64_t channels = static_cast<uint64_t>(models::i8_padded_channels(spec.shape[0]));
+      if (channels > bytes / stride || channels * stride != bytes)
         return Status::Error(ErrorCode::kCorruptModel,
-                             "tensor '%s' (int8): %llu data bytes, expected %llu rows x %llu",
+                             "tensor '%s' (int8): %llu data bytes, expected %llu channels (%llu "
+                             "rounded up to 16) x %llu",
                              spec.name, static_cast<unsigned long long>(bytes),
+                             static_cast<unsigned long long>(channels),
                              static_cast<unsigned long long>(out),
                              static_cast<unsigned long long>(stride));
       if (!scales || scales->size() != out)
@@ -169,18 +174,24 @@ struct TensorCheck {
           return Status::Error(ErrorCode::kCorruptModel,
                                "tensor '%s': scale of row %llu is not a finite positive number",
                                spec.name, static_cast<unsigned long long>(r));
-        const uint8_t* row = data->data() + r * stride;
-        for (uint64_t j = 0; j < stride; ++j) {
-          const bool bad = j < in ? row[j] == 0x80u : row[j] != 0u;
-          if (bad)
-            return Status::Error(ErrorCode::kCorruptModel,
-                                 "tensor '%s': byte %llu of row %llu is %s (file offset %llu)",
-                                 spec.name, static_cast<unsigned long long>(j),
-                                 static_cast<unsigned long long>(r),
-                                 j < in ? "-128, outside [-127, 127]" : "padding that is not zero",
-                                 static_cast<unsigned long long>(off + r * stride + j));
-        }
       }
+      // Every byte in storage order: block, group of 4 inputs, channel, input.
+      const uint8_t* p = data->data();
+      for (uint64_t b = 0; b < channels / models::kI8ChannelBlock; ++b)
+        for (uint64_t g = 0; g < stride / models::kI8InputGroup; ++g)
+          for (uint64_t c = 0; c < models::kI8ChannelBlock; ++c)
+            for (uint64_t k = 0; k < models::kI8InputGroup; ++k, ++p) {
+              const uint64_t o = b * models::kI8ChannelBlock + c;
+              const uint64_t i = g * models::kI8InputGroup + k;
+              const bool weight = o < out && i < in;
+              if (weight ? *p == 0x80u : *p != 0u)
+                return Status::Error(
+                    ErrorCode::kCorruptModel,
+                    "tensor '%s': weight %llu of channel %llu is %s (file offset %llu)", spec.name,
+                    static_cast<unsigned long long>(i), static_cast<unsigned long long>(o),
+                    weight ? "-128, outside [-127, 127]" : "padding that is not zero",
+                    static_cast<unsigned long long>(off + (p - data->data())));
+            }
     } else {
       return Status::Error(ErrorCode::kCorruptModel, "tensor '%s': unknown dtype %d", spec.name,
                            static_cast<int>(t->dtype()));
@@ -313,8 +324,10 @@ Status load_model(const void* data, size_t size, ModelView* out, const LoadOptio
   const fb::Model* m = fb::GetModel(base);
   if (m->format_version() != kFormatVersion)
     return Status::Error(ErrorCode::kUnsupportedModel,
-                         "format version %u, this runtime reads version %u", m->format_version(),
-                         kFormatVersion);
+                         "format version %u, this runtime reads version %u: re-convert the "
+                         "checkpoint with this version's smodp convert (version 2 changed the "
+                         "int8 weight layout)",
+                         m->format_version(), kFormatVersion);
   const uint64_t crc_off = file_crc_offset(base, m);
   if (crc_off == 0) return Status::Error(ErrorCode::kCorruptModel, "the file_crc field is missing");
 

@@ -7,6 +7,7 @@
 
 #include "executor.h"
 #include "smodp/models/diffusion.h"
+#include "smodp/models/int8_layout.h"
 #include "smodp/models/normalize.h"
 #include "smodp/models/tensors.h"
 
@@ -75,7 +76,7 @@ struct RefCheck {
                            "--quantize none); tensor '%s' is int8",
                            spec.name);
     if (!t.scales || t.row_stride % 64 != 0 || t.row_stride < spec.shape[1] ||
-        t.data_bytes < static_cast<size_t>(t.row_stride) * spec.shape[0])
+        t.data_bytes < models::i8_data_bytes(spec.shape[0], t.row_stride))
       return Status::Error(ErrorCode::kCorruptModel, "tensor '%s': bad int8 layout", spec.name);
     return Status::Ok();
   }

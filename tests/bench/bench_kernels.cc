@@ -27,11 +27,15 @@ struct Shape {
 // Paper config: D = 1024, 10 action tokens through an expert's fc1 (1024 -> 7680) and fc2
 // (7680 -> 1024), and the 34-token context pass of the same fc1.
 const Shape kShapes[] = {
-    {"fc1_t10", 10, 1024, 7680}, {"fc2_t10", 10, 7680, 1024}, {"fc1_t34", 34, 1024, 7680},
+    {"fc1_t10", 10, 1024, 7680},
+    {"fc2_t10", 10, 7680, 1024},
+    {"fc1_t34", 34, 1024, 7680},
     // The edge config's attention projections: action rows, and all rows of a chunk.
-    {"edge_qkv_t10", 10, 256, 256}, {"edge_qkv_t45", 45, 256, 256},
+    {"edge_qkv_t10", 10, 256, 256},
+    {"edge_qkv_t45", 45, 256, 256},
     // The edge config's expert layers for the 10 action rows.
-    {"edge_fc1_t10", 10, 256, 512}, {"edge_fc2_t10", 10, 512, 256}};
+    {"edge_fc1_t10", 10, 256, 512},
+    {"edge_fc2_t10", 10, 512, 256}};
 
 int copies_for(size_t bytes_per_copy, bool cold) {
   return cold ? int((kColdBytes + bytes_per_copy - 1) / bytes_per_copy) : 1;
@@ -55,8 +59,9 @@ void bm_linear_i8(benchmark::State& state, KernelPath path, Shape s, bool cold) 
   }
   std::mt19937 rng(1);
   std::uniform_int_distribution<int> d(-127, 127);
+  // The packed layout's size: channels in whole blocks of 16 (the values are random either way).
   const int stride = (s.in + 63) & ~63;
-  const size_t wbytes = size_t(s.out) * stride;
+  const size_t wbytes = size_t((s.out + 15) / 16 * 16) * stride;
   const int copies = copies_for(wbytes, cold);
   std::vector<int8_t> w(wbytes * copies), a(size_t(s.rows) * stride);
   for (auto& v : w) v = int8_t(d(rng));

@@ -50,18 +50,29 @@ void check_round_trip(const models::Checkpoint& ck, Quantize q) {
     ++n_int8;
     const int64_t out = s.shape[0], in = s.shape[1];
     ASSERT_EQ(t.row_stride, static_cast<uint32_t>((in + 63) / 64 * 64));
+    // Blocks of 16 channels: out rounded up to 16 channels of row_stride bytes.
+    const int64_t channels = (out + 15) / 16 * 16;
+    ASSERT_EQ(t.data_bytes, static_cast<size_t>(channels) * t.row_stride) << s.name;
+    // Weight (o, j) of the interleaved layout, written out here rather than taken from
+    // models/int8_layout.h so the test checks the documented layout itself.
+    auto q = [&](int64_t o, int64_t j) {
+      return t.i8()[o / 16 * 16 * t.row_stride + j / 4 * 64 + o % 16 * 4 + j % 4];
+    };
     double max_err = 0.0;
-    for (int64_t r = 0; r < out; ++r) {
+    for (int64_t r = 0; r < channels; ++r) {
+      if (r >= out) {
+        for (uint32_t j = 0; j < t.row_stride; ++j) ASSERT_EQ(q(r, j), 0) << s.name;
+        continue;
+      }
       const float scale = t.scales[r];
       ASSERT_GT(scale, 0.0f);
-      const int8_t* row = t.i8() + r * t.row_stride;
       for (int64_t j = 0; j < in; ++j) {
-        const double err = std::fabs(w[r * in + j] - static_cast<double>(scale) * row[j]);
+        const double err = std::fabs(w[r * in + j] - static_cast<double>(scale) * q(r, j));
         max_err = std::max(max_err, err);
         // The acceptance bound: within half a quantisation step of the original.
         ASSERT_LE(err, 0.5 * scale * (1.0 + 1e-6)) << s.name << " row " << r << " col " << j;
       }
-      for (uint32_t j = static_cast<uint32_t>(in); j < t.row_stride; ++j) ASSERT_EQ(row[j], 0);
+      for (uint32_t j = static_cast<uint32_t>(in); j < t.row_stride; ++j) ASSERT_EQ(q(r, j), 0);
     }
     EXPECT_NEAR(t.max_abs_error, max_err, 1e-7) << s.name;
     EXPECT_GT(t.rel_l2_error, 0.0f);
@@ -104,7 +115,8 @@ TEST(Convert, ZeroRowsQuantiseToScaleOne) {
   ASSERT_TRUE(runtime::load_model(res.data(), res.size(), &v).ok());
   const auto t = v.tensor(v.find_tensor("layers.0.experts.0.fc1.weight"));
   EXPECT_EQ(t.scales[0], 1.0f);
-  for (int j = 0; j < 64; ++j) EXPECT_EQ(t.i8()[j], 0);
+  // Channel 0's bytes: the first 4 of every 64-byte group of its block.
+  for (int j = 0; j < 64; ++j) EXPECT_EQ(t.i8()[j / 4 * 64 + j % 4], 0);
 }
 
 TEST(Convert, ChecksumsProvenanceAndDeterminism) {

@@ -32,15 +32,25 @@ struct Problem {
       if (kind(*rng) == 0) a.scales[r] = 0.0f;  // a quantised zero row
     w.scales = testing::random_floats(s.out, 1e-4f, 0.05f, rng);
     bias = testing::random_floats(s.out, -1.0f, 1.0f, rng);
+    packed = testing::pack_i8(w);
   }
+  std::vector<int8_t> packed;  // w in the layout linear_i8 reads
   // y keeps a sentinel in its padding columns so writes past `out` are caught.
   std::vector<float> run(KernelPath path, bool with_bias, bool accumulate, float init) const {
     std::vector<float> y(size_t(a.rows) * y_stride, init);
     for (int r = 0; r < a.rows; ++r)
       for (int o = w.rows; o < y_stride; ++o) y[size_t(r) * y_stride + o] = 1234.5f;
-    linear_i8(path, a.data.data(), a.scales.data(), a.rows, a.stride, w.data.data(),
+    linear_i8(path, a.data.data(), a.scales.data(), a.rows, a.stride, packed.data(),
               w.scales.data(), w.stride, a.cols, w.rows, with_bias ? bias.data() : nullptr,
               y.data(), y_stride, accumulate);
+    return y;
+  }
+  // Outputs [o0, out) only, as a caller that splits the outputs at a block boundary runs them.
+  std::vector<float> run_from(KernelPath path, int o0, float init) const {
+    std::vector<float> y(size_t(a.rows) * y_stride, init);
+    linear_i8(path, a.data.data(), a.scales.data(), a.rows, a.stride,
+              packed.data() + size_t(o0) * w.stride, w.scales.data() + o0, w.stride, a.cols,
+              w.rows - o0, bias.data() + o0, y.data() + o0, y_stride, true);
     return y;
   }
 };
@@ -53,6 +63,10 @@ std::vector<Shape> edge_shapes() {
   shapes.push_back({10, 1024, 400});
   shapes.push_back({10, 7680, 64});
   shapes.push_back({40, 7680, 9});
+  // Long rows, where the VNNI path tiles two blocks at once: a partial second block, and
+  // three blocks (a pair, then one with a tail).
+  shapes.push_back({12, 4096, 20});
+  shapes.push_back({13, 4096, 45});
   std::mt19937 rng(7);
   for (int t = 0; t < 30; ++t) {
     std::uniform_int_distribution<int> rows(1, 40), in(1, 120), out(1, 70);
@@ -121,7 +135,8 @@ TEST_P(LinearI8Path, ExtremeProductsDoNotSaturate) {
   for (int r = 0; r < rows; ++r) testing::fill_row(&a, r, akind[r], &rng), a.scales[r] = 1.0f;
   for (int o = 0; o < out; ++o) testing::fill_row(&w, o, wkind[o], &rng), w.scales[o] = 1.0f;
   std::vector<float> y(rows * out);
-  linear_i8(path, a.data.data(), a.scales.data(), rows, a.stride, w.data.data(), w.scales.data(),
+  const std::vector<int8_t> wp = testing::pack_i8(w);
+  linear_i8(path, a.data.data(), a.scales.data(), rows, a.stride, wp.data(), w.scales.data(),
             w.stride, in, out, nullptr, y.data(), out, false);
   for (int r = 0; r < rows; ++r)
     for (int o = 0; o < out; ++o) {
@@ -129,6 +144,28 @@ TEST_P(LinearI8Path, ExtremeProductsDoNotSaturate) {
       for (int i = 0; i < in; ++i) exact += int64_t(a.row(r)[i]) * w.row(o)[i];
       EXPECT_EQ(y[r * out + o], float(exact)) << "r " << r << " o " << o;
     }
+}
+
+TEST_P(LinearI8Path, OutputsSplitAtBlockBoundariesMatchTheWhole) {
+  // A caller that splits the outputs across threads starts each part on a block of 16
+  // channels: w + o0 * stride, sw + o0, bias + o0, y + o0. Each part must compute exactly
+  // its outputs of the whole call.
+  const KernelPath path = GetParam();
+  if (!kernel_path_supported(path)) GTEST_SKIP();
+  std::mt19937 rng(23);
+  for (const Shape& s : {Shape{10, 1024, 80}, Shape{3, 200, 37}, Shape{34, 64, 33}}) {
+    Problem p(s, &rng, 0);
+    const std::vector<float> want = p.run(KernelPath::kScalar, true, true, 0.75f);
+    for (int o0 = 16; o0 < s.out; o0 += 16) {
+      std::vector<float> tail = p.run_from(path, o0, 0.75f);
+      for (int r = 0; r < s.rows; ++r)
+        for (int o = o0; o < s.out; ++o)
+          ASSERT_EQ(
+              std::memcmp(&tail[size_t(r) * p.y_stride + o], &want[size_t(r) * p.y_stride + o], 4),
+              0)
+              << to_string(path) << " o0 " << o0 << " r " << r << " o " << o;
+    }
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Simd, LinearI8Path, ::testing::ValuesIn(testing::kSimdPaths),
@@ -163,8 +200,9 @@ TEST(LinearI8, QuantisedLinearStaysWithinTheQuantisationBound) {
     quantize_rows_i8(wf.data(), s.out, s.in, s.in, w.data.data(), w.stride, w.scales.data());
     std::vector<float> y(size_t(s.rows) * s.out);
     const KernelPath path = best_kernel_path();
-    linear_i8(path, a.data.data(), a.scales.data(), s.rows, a.stride, w.data.data(),
-              w.scales.data(), w.stride, s.in, s.out, bias.data(), y.data(), s.out, false);
+    const std::vector<int8_t> wp = testing::pack_i8(w);
+    linear_i8(path, a.data.data(), a.scales.data(), s.rows, a.stride, wp.data(), w.scales.data(),
+              w.stride, s.in, s.out, bias.data(), y.data(), s.out, false);
     double worst_ratio = 0;
     for (int r = 0; r < s.rows; ++r)
       for (int o = 0; o < s.out; ++o) {

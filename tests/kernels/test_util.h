@@ -31,6 +31,19 @@ struct I8Matrix {
   int8_t* row(int r) { return data.data() + size_t(r) * stride; }
 };
 
+// The weight layout linear_i8 reads (docs/format.md): blocks of 16 output channels, each
+// 16 * stride bytes; in a block, group g of inputs 4g..4g+3 is 64 bytes, channel c's 4 bytes
+// at 4c. Channels past m.rows up to the next multiple of 16 are zero, as are inputs past cols.
+inline std::vector<int8_t> pack_i8(const I8Matrix& m) {
+  const int channels = round_up(m.rows, 16);
+  std::vector<int8_t> p(size_t(channels) * m.stride, 0);
+  for (int o = 0; o < m.rows; ++o)
+    for (int i = 0; i < m.cols; ++i)
+      p[size_t(o / 16) * 16 * m.stride + size_t(i / 4) * 64 + (o % 16) * 4 + i % 4] =
+          m.data[size_t(o) * m.stride + i];
+  return p;
+}
+
 // Values uniform in [-127, 127]; row kinds: 0 random, 1 all +127, 2 all -127, 3 zero,
 // 4 alternating +-127.
 inline void fill_row(I8Matrix* m, int r, int kind, std::mt19937* rng) {

@@ -143,10 +143,15 @@ TEST(Loader, RejectsAWrongIdentifier) {
 
 TEST(Loader, RejectsAnotherFormatVersion) {
   testing::TestModelOptions o;
-  o.format_version = 2;
-  const Status s = load(build_test_model(tiny_config(), o));
-  EXPECT_EQ(s.code, ErrorCode::kUnsupportedModel);
-  EXPECT_TRUE(contains(s.message, "format version 2")) << s.message;
+  // Version 1 stored int8 weights row by row: such a file must not be read as blocks.
+  for (uint32_t version : {1u, 3u}) {
+    o.format_version = version;
+    const Status s = load(build_test_model(tiny_config(), o));
+    EXPECT_EQ(s.code, ErrorCode::kUnsupportedModel);
+    EXPECT_TRUE(contains(s.message, ("format version " + std::to_string(version)).c_str()))
+        << s.message;
+    EXPECT_TRUE(contains(s.message, "re-convert")) << s.message;
+  }
 }
 
 TEST(Loader, RejectsAPlanThatDiffersFromTheRuntimes) {
@@ -186,9 +191,24 @@ TEST(Loader, ValueChecksCatchWhatChecksumsCannot) {
     expect_corrupt(f, "layers.0.experts.1.fc1.weight", "-128");
   }
   {
-    auto f = good;  // ctx.proprio is [64, 9]: bytes 9..63 of each row are padding
-    f[data_offset(f, "ctx.proprio.weight") + 64 + 20] = 1;
+    // ctx.proprio is [64, 9]: inputs 9..63 of each channel are padding. Byte 3 * 64 + 4 * 5
+    // is input 12 of channel 5 (group 3 of block 0).
+    auto f = good;
+    f[data_offset(f, "ctx.proprio.weight") + 3 * 64 + 4 * 5] = 1;
     expect_corrupt(f, "ctx.proprio.weight", "padding");
+  }
+  {
+    // head.out is [7, 64]: channels 7..15 of its one block are padding. Byte 4 * 7 is input 0
+    // of channel 7.
+    auto f = good;
+    f[data_offset(f, "head.out.weight") + 4 * 7] = 1;
+    expect_corrupt(f, "head.out.weight", "channel 7 is padding");
+  }
+  {
+    // Input 1 of channel 6, a weight: -128 is out of range there as well.
+    auto f = good;
+    f[data_offset(f, "head.out.weight") + 4 * 6 + 1] = 0x80;
+    expect_corrupt(f, "head.out.weight", "weight 1 of channel 6 is -128");
   }
   {
     auto f = good;

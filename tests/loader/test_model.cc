@@ -5,6 +5,7 @@
 #include "smodp/fb/smodp_model_generated.h"
 #include "smodp/models/crc32c.h"
 #include "smodp/models/diffusion.h"
+#include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/memory_plan.h"
 #include "smodp/runtime/model.h"
@@ -40,14 +41,14 @@ std::vector<uint8_t> build_test_model(const models::ModelConfig& cfg, const Test
     uint8_t* buf = nullptr;
     if (q) {
       const int64_t out = s.shape[0], in = s.shape[1];
-      const uint32_t stride = static_cast<uint32_t>((in + 63) / 64 * 64);
-      const size_t n = static_cast<size_t>(out) * stride;
+      const uint32_t stride = models::i8_row_stride(in);
+      const size_t n = static_cast<size_t>(models::i8_data_bytes(out, stride));
       b.ForceVectorAlignment(n, 1, 64);
       const auto data = b.CreateUninitializedVector(n, 1, &buf);
       std::memset(buf, 0, n);
       for (int64_t r = 0; r < out; ++r)
         for (int64_t j = 0; j < in; ++j)
-          buf[r * stride + j] = static_cast<uint8_t>(
+          buf[models::i8_offset(r, j, stride)] = static_cast<uint8_t>(
               static_cast<int8_t>(static_cast<int>(models::noise_word(7, counter++) % 255) - 127));
       const uint32_t data_crc = models::crc32c(0, buf, n);
       std::vector<float> scales(static_cast<size_t>(out));

@@ -14,7 +14,7 @@ struct TestModelOptions {
   bool int8_all_linear = false;  // every linear weight as int8
   int tasks = 2;
   int skills = 2;
-  uint32_t format_version = 1;
+  uint32_t format_version = 2;   // runtime::kFormatVersion
   int64_t plan_arena_delta = 0;  // added to the stored arena_bytes (a plan from elsewhere)
 };
 

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "smodp/models/diffusion.h"
+#include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/memory_plan.h"
 #include "smodp/runtime/policy.h"
@@ -153,21 +154,24 @@ class TestModel {
       blobs_.push_back(std::move(bytes));
     } else {
       const int64_t out = s.shape[0], in = s.shape[1];
-      const uint32_t stride = static_cast<uint32_t>((in + 63) / 64 * 64);
-      auto bytes = aligned_bytes(static_cast<size_t>(out) * stride);
+      const uint32_t stride = models::i8_row_stride(in);
+      const size_t n = static_cast<size_t>(models::i8_data_bytes(out, stride));
+      auto bytes = aligned_bytes(n);
+      std::memset(bytes.get(), 0, n);
       scales_.push_back(std::vector<float>(out));
       auto& sc = scales_.back();
+      auto* q = reinterpret_cast<int8_t*>(bytes.get());
       for (int64_t o = 0; o < out; ++o) {
         float mx = 0;
         for (int64_t i = 0; i < in; ++i) mx = std::fmax(mx, std::fabs(v[o * in + i]));
         sc[o] = mx > 0 ? mx / 127.0f : 1.0f;
-        auto* row = reinterpret_cast<int8_t*>(bytes.get()) + o * stride;
         for (int64_t i = 0; i < in; ++i)
-          row[i] = static_cast<int8_t>(std::nearbyint(v[o * in + i] / sc[o]));
+          q[models::i8_offset(o, i, stride)] =
+              static_cast<int8_t>(std::nearbyint(v[o * in + i] / sc[o]));
       }
       r.type = runtime::TensorType::kI8;
       r.data = bytes.get();
-      r.data_bytes = static_cast<size_t>(out) * stride;
+      r.data_bytes = n;
       r.scales = sc.data();
       r.row_stride = stride;
       blobs_.push_back(std::move(bytes));

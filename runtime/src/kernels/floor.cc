@@ -70,6 +70,7 @@ double measure_read_bandwidth(const void* buffer, size_t bytes) {
 
 double measure_i8_mac_rate(KernelPath path) {
   path = resolve_kernel_path(path);
+  // One block of 16 channels in the packed layout (its bytes are any int8 values), 16 KiB.
   const int rows = 10, in = 1024, out = 16;
   std::vector<int8_t> a(size_t(rows) * in), w(size_t(out) * in);
   for (size_t i = 0; i < a.size(); ++i) a[i] = int8_t(int(i * 37 % 255) - 127);

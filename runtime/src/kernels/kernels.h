@@ -28,10 +28,15 @@ void quantize_rows_i8_scalar(const float* x, int rows, int cols, int x_stride, i
 
 // y[r][o] = v or y[r][o] + v (accumulate) with
 //   v = (float)acc * (sa[r] * sw[o]) (+ bias[o] if bias),  acc = sum_i qa[r][i] * w[o][i]
-// in int32. qa rows are qa_stride bytes, w rows w_stride bytes, both multiples of 64 and both
-// zero from `in` up to the next multiple of 64 (SIMD paths read that far). y rows are
-// y_stride floats. bias may be null. path must be supported (resolve_kernel_path); a path
-// this build does not carry runs the scalar code.
+// in int32. qa rows are qa_stride bytes, a multiple of 64, zero from `in` up to the next
+// multiple of 64. w is in the file's packed layout (models/int8_layout.h, docs/format.md):
+// blocks of 16 output channels, each 16 * w_stride bytes, within a block 64-byte groups of
+// 4 consecutive inputs x 16 channels (channel c's 4 bytes at 4c). w_stride (bytes per channel,
+// a multiple of 64) is the row_stride; weights at inputs >= in and channels >= out up to the
+// next multiple of 16 are zero and are read. y rows are y_stride floats. bias may be null.
+// path must be supported (resolve_kernel_path); a path this build does not carry runs the
+// scalar code. A caller that splits the outputs splits at multiples of 16 channels: channel
+// o0 = 16b starts at w + o0 * w_stride.
 void linear_i8(KernelPath path, const int8_t* qa, const float* sa, int rows, int qa_stride,
                const int8_t* w, const float* sw, int w_stride, int in, int out, const float* bias,
                float* y, int y_stride, bool accumulate);

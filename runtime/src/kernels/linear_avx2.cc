@@ -1,8 +1,11 @@
 // AVX2 linear kernels.
 //
-// int8: the sign trick. vpmaddubsw needs one unsigned operand, so it gets |a| and w takes a's
-// sign (vpsignb); each 16-bit pair sum is at most 2 * 128 * 127 < 32767, so nothing saturates
-// and the int32 sums (vpmaddwd by ones) are exact: bit-identical to the scalar path. This needs
+// int8, over the packed weight layout (kernels.h): the 32 bytes of one half of a 64-byte
+// weight group are 4 consecutive inputs of 8 output channels, so a ymm accumulator holds 8
+// outputs of one token row, and the token's 4 activation bytes are broadcast to every lane. The
+// sign trick: vpmaddubsw needs one unsigned operand, so it gets |a| and w takes a's sign
+// (vpsignb); each 16-bit pair sum is at most 2 * 128 * 127 < 32767, so nothing saturates and
+// the int32 sums (vpmaddwd by ones) are exact: bit-identical to the scalar path. This needs
 // w >= -127, which symmetric quantisation guarantees (vpsignb cannot negate -128).
 //
 // float32: the 8 partial sums of the contract are the 8 lanes of one register; the tail and
@@ -19,20 +22,12 @@ namespace smodp::runtime::kernels {
 
 namespace {
 
-constexpr int kRowBlock = 2;
+constexpr int kRowBlock = 2;  // float32 blocks: token rows x weight rows
 constexpr int kOutBlock = 4;
+constexpr int kRowTileI8 = 4;  // int8 tiles: up to 4 token rows x one block of 16 channels
 
-SMODP_AVX2 inline __m128i hsum4(__m256i a, __m256i b, __m256i c, __m256i d) {
-  __m256i abcd = _mm256_hadd_epi32(_mm256_hadd_epi32(a, b), _mm256_hadd_epi32(c, d));
-  return _mm_add_epi32(_mm256_castsi256_si128(abcd), _mm256_extracti128_si256(abcd, 1));
-}
-
-SMODP_AVX2 inline int32_t hsum1(__m256i v) {
-  __m128i x = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-  x = _mm_add_epi32(x, _mm_shuffle_epi32(x, 0x4e));
-  x = _mm_add_epi32(x, _mm_shuffle_epi32(x, 0xb1));
-  return _mm_cvtsi128_si32(x);
-}
+// 4 activation bytes read as one int32 (the broadcast operand); may alias the int8 rows.
+typedef int32_t __attribute__((may_alias, aligned(1))) word_alias;
 
 struct ArgsI8 {
   const int8_t* qa;
@@ -48,22 +43,23 @@ struct ArgsI8 {
   bool accumulate;
 };
 
+// Channel block b (outputs 16b .. 16b + n - 1, n <= 16) x token rows [r0, r0 + RB). OB is the
+// number of 8-channel halves computed: 1 when the block's outputs all lie in its first half.
 template <int RB, int OB>
-SMODP_AVX2 void block_i8(const ArgsI8& a, int r0, int o0) {
+SMODP_AVX2 void tile_i8(const ArgsI8& a, int r0, int b, int n) {
   const __m256i ones = _mm256_set1_epi16(1);
   __m256i acc[RB][OB];
   for (int r = 0; r < RB; ++r)
     for (int j = 0; j < OB; ++j) acc[r][j] = _mm256_setzero_si256();
   const int8_t* ar = a.qa + static_cast<long>(r0) * a.qa_stride;
-  const int8_t* wr = a.w + static_cast<long>(o0) * a.w_stride;
-  for (int k = 0; k < a.k; k += 32) {
+  const int8_t* wb = a.w + static_cast<long>(b) * 16 * a.w_stride;
+  for (int g = 0; g < a.k / 4; ++g) {
     __m256i wv[OB];
     for (int j = 0; j < OB; ++j)
-      wv[j] = _mm256_loadu_si256(
-          reinterpret_cast<const __m256i*>(wr + static_cast<long>(j) * a.w_stride + k));
+      wv[j] = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(wb + 64L * g + 32 * j));
     for (int r = 0; r < RB; ++r) {
-      const __m256i av = _mm256_loadu_si256(
-          reinterpret_cast<const __m256i*>(ar + static_cast<long>(r) * a.qa_stride + k));
+      const __m256i av = _mm256_set1_epi32(
+          *reinterpret_cast<const word_alias*>(ar + static_cast<long>(r) * a.qa_stride + 4 * g));
       const __m256i abs_a = _mm256_sign_epi8(av, av);
       for (int j = 0; j < OB; ++j) {
         const __m256i p16 = _mm256_maddubs_epi16(abs_a, _mm256_sign_epi8(wv[j], av));
@@ -71,18 +67,26 @@ SMODP_AVX2 void block_i8(const ArgsI8& a, int r0, int o0) {
       }
     }
   }
-  for (int r = 0; r < RB; ++r) {
-    int32_t sums[kOutBlock];
-    if constexpr (OB == 4) {
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(sums),
-                       hsum4(acc[r][0], acc[r][1], acc[r][2], acc[r][3]));
-    } else {
-      for (int j = 0; j < OB; ++j) sums[j] = hsum1(acc[r][j]);
+  // The epilogue: store_i8_result's operations in its order, 8 outputs at a time for whole
+  // halves, one at a time (the same function) for a partial one.
+  for (int j = 0; j < OB; ++j) {
+    const int o = b * 16 + 8 * j;
+    const int valid = n - 8 * j < 8 ? n - 8 * j : 8;
+    for (int r = 0; r < RB; ++r) {
+      float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride + o;
+      if (valid == 8) {
+        const __m256 scale = _mm256_mul_ps(_mm256_set1_ps(a.sa[r0 + r]), _mm256_loadu_ps(a.sw + o));
+        __m256 v = _mm256_mul_ps(_mm256_cvtepi32_ps(acc[r][j]), scale);
+        if (a.bias) v = _mm256_add_ps(v, _mm256_loadu_ps(a.bias + o));
+        if (a.accumulate) v = _mm256_add_ps(_mm256_loadu_ps(yr), v);
+        _mm256_storeu_ps(yr, v);
+      } else {
+        int32_t sums[8];
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(sums), acc[r][j]);
+        for (int c = 0; c < valid; ++c)
+          store_i8_result(sums[c], a.sa[r0 + r], a.sw[o + c], a.bias, o + c, yr + c, a.accumulate);
+      }
     }
-    float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
-    for (int j = 0; j < OB; ++j)
-      store_i8_result(sums[j], a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j, yr + o0 + j,
-                      a.accumulate);
   }
 }
 
@@ -127,7 +131,6 @@ SMODP_AVX2 void block_f32(const ArgsF32& a, int r0, int o0) {
   }
 }
 
-using BlockI8 = void (*)(const ArgsI8&, int, int);
 using BlockF32 = void (*)(const ArgsF32&, int, int);
 
 }  // namespace
@@ -135,17 +138,20 @@ using BlockF32 = void (*)(const ArgsF32&, int, int);
 void linear_i8_avx2(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
                     const float* sw, int w_stride, int in, int out, const float* bias, float* y,
                     int y_stride, bool accumulate) {
-  static_assert(kRowBlock == 2 && kOutBlock == 4, "dispatch tables below assume 2x4 blocks");
-  static constexpr BlockI8 kBlocks[kRowBlock][kOutBlock] = {
-      {block_i8<1, 1>, block_i8<1, 2>, block_i8<1, 3>, block_i8<1, 4>},
-      {block_i8<2, 1>, block_i8<2, 2>, block_i8<2, 3>, block_i8<2, 4>}};
+  using TileI8 = void (*)(const ArgsI8&, int, int, int);
+  static constexpr TileI8 kTiles[kRowTileI8][2] = {{tile_i8<1, 1>, tile_i8<1, 2>},
+                                                   {tile_i8<2, 1>, tile_i8<2, 2>},
+                                                   {tile_i8<3, 1>, tile_i8<3, 2>},
+                                                   {tile_i8<4, 1>, tile_i8<4, 2>}};
   const ArgsI8 a{qa,   sa, qa_stride, w,         sw, w_stride, (in + 63) & ~63,
                  bias, y,  y_stride,  accumulate};
-  for (int o0 = 0; o0 < out; o0 += kOutBlock) {
-    const int ob = out - o0 < kOutBlock ? out - o0 : kOutBlock;
-    for (int r0 = 0; r0 < rows; r0 += kRowBlock) {
-      const int rb = rows - r0 < kRowBlock ? rows - r0 : kRowBlock;
-      kBlocks[rb - 1][ob - 1](a, r0, o0);
+  // Blocks outside: each block's weights are read from memory once for all token rows.
+  for (int b = 0; b * 16 < out; ++b) {
+    const int n = out - b * 16 < 16 ? out - b * 16 : 16;
+    const int halves = n > 8 ? 2 : 1;
+    for (int r0 = 0; r0 < rows; r0 += kRowTileI8) {
+      const int rb = rows - r0 < kRowTileI8 ? rows - r0 : kRowTileI8;
+      kTiles[rb - 1][halves - 1](a, r0, b, n);
     }
   }
 }

@@ -1,21 +1,28 @@
-// AVX-512 VNNI int8 linear. vpdpbusd multiplies unsigned by signed bytes. The weights take the
-// unsigned side, offset by 128 (a byte XOR done once per loaded weight vector and shared by
-// every token row), and the offset's contribution 128 * sum_i a[r][i] is computed once per
-// call per token row and folded into the accumulator's initial value. All of it is exact int32
-// arithmetic, so the result equals the scalar path's bit for bit, with no bound on w or a.
+// AVX-512 VNNI int8 linear over the packed weight layout (kernels.h, models/int8_layout.h).
+// One 64-byte weight vector holds 4 consecutive inputs of 16 output channels, so one zmm
+// accumulator holds 16 outputs of one token row: per group of 4 inputs, vpdpbusd multiplies
+// the weight vector by that row's 4 activation bytes broadcast to every lane. The sums need
+// no horizontal reduction, and the epilogue stores 16 outputs per instruction.
 //
-// Blocking: a tile is 4 weight rows x up to 6 token rows (24 zmm accumulators). The weight
-// rows of a tile are streamed from memory once and reused from L1 by the tile's other row
-// groups; the next tile's weight rows are prefetched while the current one runs. Each
-// accumulator holds 16 partial sums, reduced 16 accumulators at a time by a transpose-add.
+// vpdpbusd multiplies unsigned by signed bytes. The weights take the unsigned side, offset by
+// 128 (a byte XOR once per loaded weight vector, shared by every token row of the tile); the
+// activations are the signed side, broadcast straight from memory. The offset's contribution
+// 128 * sum_i a[r][i] is computed once per call per token row and is the accumulators'
+// (negated) initial value. All of it is exact int32 arithmetic, so the result equals the
+// scalar path's bit for bit, with no bound on w or a.
+//
+// Blocking: a tile is 1 or 2 channel blocks (16 or 32 outputs, see kL1ActivationBytes) x up to
+// 12 token rows (up to 24 zmm accumulators). Its weights are read from memory once and reused
+// from cache by the other row groups.
 #if defined(__x86_64__)
 
 #include <immintrin.h>
 
 #include "kernels/kernels.h"
 
-// GCC 12's AVX-512 lane-extract intrinsics pass an _mm256_undefined_si256() placeholder that
-// its own -Wuninitialized flags once inlined into a target-attribute function: a false alarm.
+// GCC 12's AVX-512 lane-extract and masked-load intrinsics pass an undefined-vector placeholder
+// that its own -Wuninitialized flags once inlined into a target-attribute function: a false
+// alarm.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
@@ -30,9 +37,20 @@ namespace smodp::runtime::kernels {
 
 namespace {
 
-constexpr int kOutTile = 4;    // weight rows per tile
-constexpr int kRowTile = 6;    // token rows per tile at most
+constexpr int kBlockTile = 2;  // channel blocks (16 outputs each) per tile
+constexpr int kRowTile = 12;   // token rows per tile at most
 constexpr int kRowGroup = 96;  // token rows whose offset terms live on the stack at once
+// Activation bytes of one row group that still leave L1 room for the weight stream. Below it a
+// tile is one channel block: the weights are then one sequential stream, which the hardware
+// prefetcher follows across tiles (two blocks read side by side restart two streams 16 KiB
+// apart at every tile of a 1024-input layer: fc1_t10 cold about 0.45 ms against 0.55-0.6 ms,
+// bench_kernels on the loaded machine). Above it the activations come from L2 on every tile,
+// and two blocks per tile halve that traffic (fc2_t10, 7680 inputs: about 0.35 ms against
+// 0.55 ms).
+constexpr int kL1ActivationBytes = 16 << 10;
+
+// 4 activation bytes read as one int32 (the broadcast operand); may alias the int8 rows.
+typedef int32_t __attribute__((may_alias, aligned(1))) word_alias;
 
 // acc += dot4(u, s) per lane. GCC 12 copies the accumulator around the vpdpbusd intrinsic
 // (one extra register move per product instruction); the asm form keeps it in place.
@@ -44,39 +62,15 @@ SMODP_VNNI inline void dpbusd(__m512i& acc, __m512i u, __m512i s) {
 #endif
 }
 
-// Lane i of the result is the sum of the 16 lanes of v[i].
-SMODP_VNNI inline __m512i reduce16(const __m512i* v) {
-  __m512i t[8], u[4];
-#pragma GCC unroll 16
-  for (int i = 0; i < 8; ++i)
-    t[i] = _mm512_add_epi32(_mm512_unpacklo_epi32(v[2 * i], v[2 * i + 1]),
-                            _mm512_unpackhi_epi32(v[2 * i], v[2 * i + 1]));
-#pragma GCC unroll 16
-  for (int i = 0; i < 4; ++i)
-    u[i] = _mm512_add_epi32(_mm512_unpacklo_epi64(t[2 * i], t[2 * i + 1]),
-                            _mm512_unpackhi_epi64(t[2 * i], t[2 * i + 1]));
-  // u[i] holds, per 128-bit block, the block sums of v[4i..4i+3]; add the four blocks.
-  const __m512i s01 = _mm512_add_epi32(_mm512_shuffle_i32x4(u[0], u[1], 0x88),
-                                       _mm512_shuffle_i32x4(u[0], u[1], 0xdd));
-  const __m512i s23 = _mm512_add_epi32(_mm512_shuffle_i32x4(u[2], u[3], 0x88),
-                                       _mm512_shuffle_i32x4(u[2], u[3], 0xdd));
-  return _mm512_add_epi32(_mm512_shuffle_i32x4(s01, s23, 0x88),
-                          _mm512_shuffle_i32x4(s01, s23, 0xdd));
-}
-
-// Lane i of the result is the sum of the 16 lanes of v[i], for 4 vectors.
-SMODP_VNNI inline __m128i reduce4(const __m512i* v) {
-  const __m512i t0 =
-      _mm512_add_epi32(_mm512_unpacklo_epi32(v[0], v[1]), _mm512_unpackhi_epi32(v[0], v[1]));
-  const __m512i t1 =
-      _mm512_add_epi32(_mm512_unpacklo_epi32(v[2], v[3]), _mm512_unpackhi_epi32(v[2], v[3]));
-  const __m512i u = _mm512_add_epi32(_mm512_unpacklo_epi64(t0, t1), _mm512_unpackhi_epi64(t0, t1));
-  const __m256i h = _mm256_add_epi32(_mm512_castsi512_si256(u), _mm512_extracti64x4_epi64(u, 1));
-  return _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
-}
-
-SMODP_VNNI inline int32_t reduce1(__m512i v) {
-  return _mm512_reduce_add_epi32(v);
+// acc += dot4(u, the 4 signed bytes at s in every lane): the broadcast is the instruction's
+// memory operand ({1to16}), so it costs no shuffle and no register.
+SMODP_VNNI inline void dpbusd_bcast(__m512i& acc, __m512i u, const int8_t* s) {
+  const word_alias* p = reinterpret_cast<const word_alias*>(s);
+#if defined(__GNUC__) && !defined(__clang__)
+  __asm__("vpdpbusd %2%{1to16%}, %1, %0" : "+v"(acc) : "v"(u), "m"(*p));
+#else
+  acc = _mm512_dpbusd_epi32(acc, u, _mm512_set1_epi32(*p));
+#endif
 }
 
 struct Args {
@@ -86,7 +80,7 @@ struct Args {
   const int8_t* w;
   const float* sw;
   int w_stride;
-  int k;  // bytes per row actually read: in rounded up to 64
+  int k;  // inputs actually read: in rounded up to 64
   const float* bias;
   float* y;
   int y_stride;
@@ -100,87 +94,66 @@ SMODP_VNNI void offset_terms(const Args& a, int r0, int n, int32_t* neg) {
     const int8_t* ar = a.qa + static_cast<long>(r0 + r) * a.qa_stride;
     __m512i acc = _mm512_setzero_si512();
     for (int k = 0; k < a.k; k += 64) dpbusd(acc, ones, _mm512_loadu_si512(ar + k));
-    neg[r] = -128 * reduce1(acc);
+    neg[r] = -128 * _mm512_reduce_add_epi32(acc);
   }
 }
 
-// The float epilogue of 4 consecutive outputs of one token row: the same IEEE operations in the
-// same order as store_i8_result, four lanes at a time.
-SMODP_VNNI inline void store4(const Args& a, int r, int o0, __m128i acc) {
-  const __m128 scale = _mm_mul_ps(_mm_set1_ps(a.sa[r]), _mm_loadu_ps(a.sw + o0));
-  __m128 v = _mm_mul_ps(_mm_cvtepi32_ps(acc), scale);
-  if (a.bias) v = _mm_add_ps(v, _mm_loadu_ps(a.bias + o0));
-  float* yr = a.y + static_cast<long>(r) * a.y_stride + o0;
-  if (a.accumulate) v = _mm_add_ps(_mm_loadu_ps(yr), v);
-  _mm_storeu_ps(yr, v);
-}
-
-// One tile: weight rows [o0, o0 + OB) x token rows [r0, r0 + RB). neg[i] is the offset term of
-// row r0 + i; pf, if not null, is the first of the next tile's weight rows, to prefetch.
+// One tile: channel blocks [b0, b0 + OB) x token rows [r0, r0 + RB). neg[i] is the offset term
+// of row r0 + i; last is the mask of the outputs of block b0 + OB - 1 that exist.
 template <int RB, int OB>
-SMODP_VNNI void tile(const Args& a, int r0, int o0, const int32_t* neg, const int8_t* pf) {
+SMODP_VNNI void tile(const Args& a, int r0, int b0, __mmask16 last, const int32_t* neg) {
   const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
+  const long block_bytes = 16L * a.w_stride;
   __m512i acc[RB][OB];
 #pragma GCC unroll 16
   for (int r = 0; r < RB; ++r) {
-    // The offset term rides in lane 0, so the reduction yields the exact dot product.
-    const __m512i init = _mm512_castsi128_si512(_mm_cvtsi32_si128(neg[r]));
+    const __m512i init = _mm512_set1_epi32(neg[r]);
 #pragma GCC unroll 16
     for (int j = 0; j < OB; ++j) acc[r][j] = init;
   }
   const int8_t* ar = a.qa + static_cast<long>(r0) * a.qa_stride;
-  const int8_t* wr = a.w + static_cast<long>(o0) * a.w_stride;
-  for (int k = 0; k < a.k; k += 64) {
+  const int8_t* wb = a.w + b0 * block_bytes;
+  // Group g of 4 inputs: 64 weight bytes at 64g in each block, 4 activation bytes at 4g.
+  for (int g = 0; g < a.k / 4; ++g) {
     __m512i wv[OB];
 #pragma GCC unroll 16
     for (int j = 0; j < OB; ++j)
-      wv[j] =
-          _mm512_xor_si512(_mm512_loadu_si512(wr + static_cast<long>(j) * a.w_stride + k), flip);
-    if (pf) {
-#pragma GCC unroll 16
-      for (int j = 0; j < OB; ++j)
-        _mm_prefetch(reinterpret_cast<const char*>(pf + static_cast<long>(j) * a.w_stride + k),
-                     _MM_HINT_T0);
-    }
+      wv[j] = _mm512_xor_si512(_mm512_loadu_si512(wb + j * block_bytes + 64L * g), flip);
 #pragma GCC unroll 16
     for (int r = 0; r < RB; ++r) {
-      const __m512i av = _mm512_loadu_si512(ar + static_cast<long>(r) * a.qa_stride + k);
+      const int8_t* ap = ar + static_cast<long>(r) * a.qa_stride + 4 * g;
 #pragma GCC unroll 16
-      for (int j = 0; j < OB; ++j) dpbusd(acc[r][j], wv[j], av);
+      for (int j = 0; j < OB; ++j) dpbusd_bcast(acc[r][j], wv[j], ap);
     }
   }
-  if constexpr (OB == kOutTile) {
-    int r = 0;
+  // The epilogue: store_i8_result's IEEE operations in its order, 16 outputs at a time.
 #pragma GCC unroll 16
-    for (; r + 4 <= RB; r += 4) {
-      alignas(64) int32_t s[16];
-      _mm512_store_si512(s, reduce16(&acc[r][0]));
-#pragma GCC unroll 16
-      for (int i = 0; i < 4; ++i)
-        store4(a, r0 + r + i, o0, _mm_load_si128(reinterpret_cast<const __m128i*>(s + 4 * i)));
-    }
-#pragma GCC unroll 16
-    for (; r < RB; ++r) store4(a, r0 + r, o0, reduce4(acc[r]));
-  } else {
+  for (int j = 0; j < OB; ++j) {
+    const int o = (b0 + j) * 16;
+    const __mmask16 m = j == OB - 1 ? last : static_cast<__mmask16>(0xffff);
+    const __m512 swv = _mm512_maskz_loadu_ps(m, a.sw + o);
+    const __m512 bv = a.bias ? _mm512_maskz_loadu_ps(m, a.bias + o) : _mm512_setzero_ps();
 #pragma GCC unroll 16
     for (int r = 0; r < RB; ++r) {
-      float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
-#pragma GCC unroll 16
-      for (int j = 0; j < OB; ++j)
-        store_i8_result(reduce1(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j, yr + o0 + j,
-                        a.accumulate);
+      const __m512 scale = _mm512_mul_ps(_mm512_set1_ps(a.sa[r0 + r]), swv);
+      __m512 v = _mm512_mul_ps(_mm512_cvtepi32_ps(acc[r][j]), scale);
+      if (a.bias) v = _mm512_add_ps(v, bv);
+      float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride + o;
+      if (a.accumulate) v = _mm512_add_ps(_mm512_maskz_loadu_ps(m, yr), v);
+      _mm512_mask_storeu_ps(yr, m, v);
     }
   }
 }
 
-using TileFn = void (*)(const Args&, int, int, const int32_t*, const int8_t*);
+using TileFn = void (*)(const Args&, int, int, __mmask16, const int32_t*);
 
 template <int OB>
-constexpr TileFn kTiles[kRowTile] = {tile<1, OB>, tile<2, OB>, tile<3, OB>,
-                                     tile<4, OB>, tile<5, OB>, tile<6, OB>};
+constexpr TileFn kTiles[kRowTile] = {tile<1, OB>, tile<2, OB>,  tile<3, OB>,  tile<4, OB>,
+                                     tile<5, OB>, tile<6, OB>,  tile<7, OB>,  tile<8, OB>,
+                                     tile<9, OB>, tile<10, OB>, tile<11, OB>, tile<12, OB>};
 
-// Splits n token rows into ceil(n / kRowTile) groups of nearly equal size (10 -> 5 + 5,
-// 34 -> 6 6 6 6 5 5), so no tile runs with a few rows and mostly idle weight loads.
+// Splits n token rows into ceil(n / kRowTile) groups of nearly equal size (34 -> 12 11 11),
+// so no tile runs with a few rows and mostly idle weight loads.
 struct RowSplit {
   int groups, base, extra;  // the first `extra` groups have base + 1 rows
   explicit RowSplit(int n)
@@ -193,8 +166,11 @@ struct RowSplit {
 void linear_i8_avx512vnni(const int8_t* qa, const float* sa, int rows, int qa_stride,
                           const int8_t* w, const float* sw, int w_stride, int in, int out,
                           const float* bias, float* y, int y_stride, bool accumulate) {
-  static constexpr const TileFn* kByOut[kOutTile] = {kTiles<1>, kTiles<2>, kTiles<3>, kTiles<4>};
+  static constexpr const TileFn* kByBlocks[kBlockTile] = {kTiles<1>, kTiles<2>};
   const Args a{qa, sa, qa_stride, w, sw, w_stride, (in + 63) & ~63, bias, y, y_stride, accumulate};
+  const int blocks = (out + 15) / 16;
+  const int tail = out - (blocks - 1) * 16;  // outputs of the last block, 1..16
+  const __mmask16 tail_mask = static_cast<__mmask16>(tail == 16 ? 0xffff : (1u << tail) - 1);
   int32_t neg[kRowGroup];
   // Rows beyond the stack's group size (never in the deployed models) take another pass over
   // the weights.
@@ -202,15 +178,15 @@ void linear_i8_avx512vnni(const int8_t* qa, const float* sa, int rows, int qa_st
     const int n = rows - g0 < kRowGroup ? rows - g0 : kRowGroup;
     offset_terms(a, g0, n, neg);
     const RowSplit split(n);
-    for (int o0 = 0; o0 < out; o0 += kOutTile) {
-      const int ob = out - o0 < kOutTile ? out - o0 : kOutTile;
-      const int next = o0 + kOutTile;
-      // Only the first row group prefetches: the others find the rows in L1 already.
-      const int8_t* pf = next + kOutTile <= out ? w + static_cast<long>(next) * w_stride : nullptr;
+    const int largest = split.base + (split.extra ? 1 : 0);
+    const int per_tile = largest * a.k > kL1ActivationBytes ? kBlockTile : 1;
+    for (int b0 = 0; b0 < blocks; b0 += per_tile) {
+      const int ob = blocks - b0 < per_tile ? blocks - b0 : per_tile;
+      const __mmask16 last = b0 + ob == blocks ? tail_mask : static_cast<__mmask16>(0xffff);
       int r0 = 0;
       for (int gi = 0; gi < split.groups; ++gi) {
         const int rb = split.size(gi);
-        kByOut[ob - 1][rb - 1](a, g0 + r0, o0, neg + r0, gi == 0 ? pf : nullptr);
+        kByBlocks[ob - 1][rb - 1](a, g0 + r0, b0, last, neg + r0);
         r0 += rb;
       }
     }

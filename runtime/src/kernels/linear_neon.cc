@@ -1,6 +1,9 @@
-// aarch64 linear kernels. int8: sdot (vdotq_s32) multiplies signed bytes directly, four
-// products per int32 lane, exact. float32: the contract's 8 partial sums are two 4-lane
-// registers (lanes 0-3 and 4-7), multiply and add kept separate (-ffp-contract=off).
+// aarch64 linear kernels. int8, over the packed weight layout (kernels.h): 16 bytes of a
+// 64-byte weight group are 4 consecutive inputs of 4 output channels, and sdot by element
+// (vdotq_laneq_s32) multiplies them by one token's 4 activation bytes (one 32-bit lane of a
+// 16-byte activation load), so each int32 lane accumulates one output: signed bytes, four
+// products per lane, exact, no reduction at the end. float32: the contract's 8 partial sums are
+// two 4-lane registers (lanes 0-3 and 4-7), multiply and add kept separate (-ffp-contract=off).
 #if defined(__aarch64__)
 
 #include <arm_neon.h>
@@ -15,8 +18,7 @@ namespace {
 
 constexpr int kRowBlock = 4;  // float32 tiles
 constexpr int kOutBlock = 4;
-constexpr int kOutTile = 4;  // int8 tiles: 4 weight rows x up to 5 token rows, 20 accumulators
-constexpr int kRowTile = 5;
+constexpr int kRowTile = 5;  // int8 tiles: one block of 16 channels x up to 5 token rows
 // The loops over registers carry `#pragma GCC unroll` so the accumulator arrays stay in
 // registers.
 
@@ -45,57 +47,67 @@ inline void store4(const ArgsI8& a, int r, int o0, int32x4_t acc) {
   vst1q_f32(yr, v);
 }
 
-// Weight rows [o0, o0 + OB) x token rows [r0, r0 + RB); pf, if not null, is the next tile's
-// first weight row, prefetched a cache line per row per 64 bytes of k.
-template <int RB, int OB>
-SMODP_DOTPROD void tile_i8(const ArgsI8& a, int r0, int o0, const int8_t* pf) {
-  int32x4_t acc[RB][OB];
+// acc[r][c] += the 4 channels of weight vector c of group L (at wg + 64 L) times lane L of
+// av[r]: the lane is an immediate of the instruction, hence the template.
+template <int RB, int L>
+SMODP_DOTPROD inline void dot_lane(int32x4_t (&acc)[RB][4], const int8x16_t (&av)[RB],
+                                   const int8_t* wg) {
+  int8x16_t wv[4];
+#pragma GCC unroll 16
+  for (int c = 0; c < 4; ++c) wv[c] = vld1q_s8(wg + 64 * L + 16 * c);
 #pragma GCC unroll 16
   for (int r = 0; r < RB; ++r)
 #pragma GCC unroll 16
-    for (int j = 0; j < OB; ++j) acc[r][j] = vdupq_n_s32(0);
+    for (int c = 0; c < 4; ++c) acc[r][c] = vdotq_laneq_s32(acc[r][c], wv[c], av[r], L);
+}
+
+// Channel block b (outputs 16b .. 16b + n - 1, n <= 16) x token rows [r0, r0 + RB): 4 * RB
+// accumulators, RB activation registers and 4 weight registers (29 of 32 at RB = 5). Padding
+// channels of a partial block are computed (their weights are zero) and not stored.
+template <int RB>
+SMODP_DOTPROD void tile_i8(const ArgsI8& a, int r0, int b, int n) {
+  int32x4_t acc[RB][4];
+#pragma GCC unroll 16
+  for (int r = 0; r < RB; ++r)
+#pragma GCC unroll 16
+    for (int c = 0; c < 4; ++c) acc[r][c] = vdupq_n_s32(0);
   const int8_t* ar = a.qa + static_cast<long>(r0) * a.qa_stride;
-  const int8_t* wr = a.w + static_cast<long>(o0) * a.w_stride;
-  for (int k = 0; k < a.k; k += 64) {
-    if (pf) {
+  const int8_t* wb = a.w + static_cast<long>(b) * 16 * a.w_stride;
+  // 16 inputs per step: one activation load per row covers 4 groups of 4 inputs, lane l of it
+  // pairs with the 64 weight bytes of group 4q + l.
+  for (int q = 0; q < a.k / 16; ++q) {
+    int8x16_t av[RB];
 #pragma GCC unroll 16
-      for (int j = 0; j < OB; ++j) __builtin_prefetch(pf + static_cast<long>(j) * a.w_stride + k);
-    }
-#pragma GCC unroll 16
-    for (int kk = k; kk < k + 64; kk += 16) {
-      int8x16_t wv[OB];
-#pragma GCC unroll 16
-      for (int j = 0; j < OB; ++j) wv[j] = vld1q_s8(wr + static_cast<long>(j) * a.w_stride + kk);
-#pragma GCC unroll 16
-      for (int r = 0; r < RB; ++r) {
-        const int8x16_t av = vld1q_s8(ar + static_cast<long>(r) * a.qa_stride + kk);
-#pragma GCC unroll 16
-        for (int j = 0; j < OB; ++j) acc[r][j] = vdotq_s32(acc[r][j], av, wv[j]);
-      }
-    }
+    for (int r = 0; r < RB; ++r) av[r] = vld1q_s8(ar + static_cast<long>(r) * a.qa_stride + 16 * q);
+    const int8_t* wg = wb + 256L * q;
+    dot_lane<RB, 0>(acc, av, wg);
+    dot_lane<RB, 1>(acc, av, wg);
+    dot_lane<RB, 2>(acc, av, wg);
+    dot_lane<RB, 3>(acc, av, wg);
   }
 #pragma GCC unroll 16
   for (int r = 0; r < RB; ++r) {
-    if constexpr (OB == kOutTile) {
-      // Pairwise adds turn the four accumulators into the row's four sums.
-      const int32x4_t s =
-          vpaddq_s32(vpaddq_s32(acc[r][0], acc[r][1]), vpaddq_s32(acc[r][2], acc[r][3]));
-      store4(a, r0 + r, o0, s);
-    } else {
-      float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
+    float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride;
 #pragma GCC unroll 16
-      for (int j = 0; j < OB; ++j)
-        store_i8_result(vaddvq_s32(acc[r][j]), a.sa[r0 + r], a.sw[o0 + j], a.bias, o0 + j,
-                        yr + o0 + j, a.accumulate);
+    for (int c = 0; c < 4; ++c) {
+      const int o = b * 16 + 4 * c;
+      const int valid = n - 4 * c < 4 ? n - 4 * c : 4;
+      if (valid == 4) {
+        store4(a, r0 + r, o, acc[r][c]);
+      } else if (valid > 0) {
+        int32_t sums[4];
+        vst1q_s32(sums, acc[r][c]);
+        for (int i = 0; i < valid; ++i)
+          store_i8_result(sums[i], a.sa[r0 + r], a.sw[o + i], a.bias, o + i, yr + o + i,
+                          a.accumulate);
+      }
     }
   }
 }
 
-using TileI8 = void (*)(const ArgsI8&, int, int, const int8_t*);
+using TileI8 = void (*)(const ArgsI8&, int, int, int);
 
-template <int OB>
-constexpr TileI8 kTilesI8[kRowTile] = {tile_i8<1, OB>, tile_i8<2, OB>, tile_i8<3, OB>,
-                                       tile_i8<4, OB>, tile_i8<5, OB>};
+constexpr TileI8 kTilesI8[kRowTile] = {tile_i8<1>, tile_i8<2>, tile_i8<3>, tile_i8<4>, tile_i8<5>};
 
 struct ArgsF32 {
   const float* x;
@@ -164,22 +176,18 @@ void for_each_block(const Fn (&table)[kRowBlock][kOutBlock], const Args& a, int 
 void linear_i8_neondot(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
                        const float* sw, int w_stride, int in, int out, const float* bias, float* y,
                        int y_stride, bool accumulate) {
-  static constexpr const TileI8* kByOut[kOutTile] = {kTilesI8<1>, kTilesI8<2>, kTilesI8<3>,
-                                                     kTilesI8<4>};
   const ArgsI8 a{qa,   sa, qa_stride, w,         sw, w_stride, (in + 63) & ~63,
                  bias, y,  y_stride,  accumulate};
-  // Token rows in nearly equal groups of at most kRowTile (10 -> 5 + 5), weight tiles outside:
-  // each weight row is read from memory once and reused from L1 by the other groups.
+  // Token rows in nearly equal groups of at most kRowTile (10 -> 5 + 5), blocks outside: each
+  // block's weights are read from memory once and reused from cache by the other groups.
   const int groups = (rows + kRowTile - 1) / kRowTile;
   const int base = rows / groups, extra = rows % groups;
-  for (int o0 = 0; o0 < out; o0 += kOutTile) {
-    const int ob = out - o0 < kOutTile ? out - o0 : kOutTile;
-    const int next = o0 + kOutTile;
-    const int8_t* pf = next + kOutTile <= out ? w + static_cast<long>(next) * w_stride : nullptr;
+  for (int b = 0; b * 16 < out; ++b) {
+    const int n = out - b * 16 < 16 ? out - b * 16 : 16;
     int r0 = 0;
     for (int g = 0; g < groups; ++g) {
       const int rb = base + (g < extra ? 1 : 0);
-      kByOut[ob - 1][rb - 1](a, r0, o0, g == 0 ? pf : nullptr);
+      kTilesI8[rb - 1](a, r0, b, n);
       r0 += rb;
     }
   }

@@ -7,11 +7,12 @@ void linear_i8_scalar(const int8_t* qa, const float* sa, int rows, int qa_stride
                       const float* sw, int w_stride, int in, int out, const float* bias, float* y,
                       int y_stride, bool accumulate) {
   for (int o = 0; o < out; ++o) {
-    const int8_t* wo = w + static_cast<long>(o) * w_stride;
+    // Channel o's 4-byte groups: 64 bytes apart within its block of 16 channels.
+    const int8_t* wo = w + static_cast<long>(o / 16) * 16 * w_stride + (o % 16) * 4;
     for (int r = 0; r < rows; ++r) {
       const int8_t* ar = qa + static_cast<long>(r) * qa_stride;
       int32_t acc = 0;
-      for (int i = 0; i < in; ++i) acc += static_cast<int32_t>(ar[i]) * wo[i];
+      for (int i = 0; i < in; ++i) acc += static_cast<int32_t>(ar[i]) * wo[(i / 4) * 64 + i % 4];
       store_i8_result(acc, sa[r], sw[o], bias, o, y + static_cast<long>(r) * y_stride + o,
                       accumulate);
     }

@@ -48,7 +48,9 @@ struct ConvertOptions {
   FILE* progress = nullptr;
 };
 
-// int8 symmetric per-output-channel quantisation of one [out, in] matrix.
+// int8 symmetric per-output-channel quantisation of one [out, in] matrix, row-major (the
+// file stores it in 16-channel blocks instead, models/int8_layout.h; convert() scatters each
+// row there).
 struct QuantizedMatrix {
   int64_t out = 0, in = 0;
   uint32_t row_stride = 0;     // round_up(in, 64)

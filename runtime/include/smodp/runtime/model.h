@@ -22,10 +22,10 @@ struct TensorRef {
   TensorType type;
   int rank;
   int64_t shape[4];
-  const uint8_t* data;  // F32: numel floats; I8: shape[0] rows of row_stride bytes
+  const uint8_t* data;  // F32: numel floats; I8: models/int8_layout.h, i8_data_bytes bytes
   size_t data_bytes;
-  const float* scales;  // I8 only: one per output row
-  uint32_t row_stride;  // I8 only: bytes per row, a multiple of 64
+  const float* scales;  // I8 only: one per output channel (shape[0], not padded)
+  uint32_t row_stride;  // I8 only: bytes per channel, round_up(in, 64)
   float max_abs_error;  // quantisation report (0 for F32)
   float rel_l2_error;
 
@@ -94,6 +94,8 @@ Status peek_arena_bytes(const void* data, size_t size, uint64_t* arena_bytes);
 // `crc_offset`) taken as zero: what Model.file_crc stores. The converter uses the same function.
 uint32_t file_crc32c(const void* data, size_t size, uint64_t crc_offset);
 
-inline constexpr uint32_t kFormatVersion = 1;
+// 2: int8 weights in blocks of 16 interleaved output channels (models/int8_layout.h);
+// 1 stored them row by row. A file of another version is rejected: re-convert it.
+inline constexpr uint32_t kFormatVersion = 2;
 
 }  // namespace smodp::runtime
