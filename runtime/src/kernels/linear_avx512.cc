@@ -12,8 +12,8 @@
 // scalar path's bit for bit, with no bound on w or a.
 //
 // Blocking: a tile is 1 or 2 channel blocks (16 or 32 outputs, see kL1ActivationBytes) x up to
-// 12 token rows (up to 24 zmm accumulators). Its weights are read from memory once and reused
-// from cache by the other row groups.
+// 12 token rows (up to 24 zmm accumulators). Its weights are read from memory once (prefetched
+// into L2 ahead of use) and reused from cache by the other row groups.
 #if defined(__x86_64__)
 
 #include <immintrin.h>
@@ -48,6 +48,12 @@ constexpr int kRowGroup = 96;  // token rows whose offset terms live on the stac
 // and two blocks per tile halve that traffic (fc2_t10, 7680 inputs: about 0.35 ms against
 // 0.55 ms).
 constexpr int kL1ActivationBytes = 16 << 10;
+// Each weight stream is prefetched into L2 this many bytes ahead, one line per line read. The
+// hardware prefetcher alone left the stream at 12-16 GB/s; 4 KiB ahead it read fc1_t10 cold in
+// about 0.40-0.43 ms against 0.53-0.67 ms, and fc2_t10 in 0.32 against 0.42-0.62 ms (2 KiB
+// ahead into L1 and 8 KiB into L2 were in between; loaded machine, medians of 3, 2 rounds).
+// Past the end of a block it prefetches the next block's (or the next layer's) bytes: harmless.
+constexpr int kPrefetchBytes = 4096;
 
 // 4 activation bytes read as one int32 (the broadcast operand); may alias the int8 rows.
 typedef int32_t __attribute__((may_alias, aligned(1))) word_alias;
@@ -119,6 +125,10 @@ SMODP_VNNI void tile(const Args& a, int r0, int b0, __mmask16 last, const int32_
 #pragma GCC unroll 16
     for (int j = 0; j < OB; ++j)
       wv[j] = _mm512_xor_si512(_mm512_loadu_si512(wb + j * block_bytes + 64L * g), flip);
+#pragma GCC unroll 16
+    for (int j = 0; j < OB; ++j)
+      _mm_prefetch(reinterpret_cast<const char*>(wb + j * block_bytes + 64L * g + kPrefetchBytes),
+                   _MM_HINT_T1);
 #pragma GCC unroll 16
     for (int r = 0; r < RB; ++r) {
       const int8_t* ap = ar + static_cast<long>(r) * a.qa_stride + 4 * g;
