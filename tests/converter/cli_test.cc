@@ -148,6 +148,29 @@ TEST_F(Cli, ConvertRejectsAMismatchedConfigAndBadTables) {
         0);
 }
 
+// The deployed replanning interval travels in the file, so eval and the DDS node use it
+// without a flag; a value the chunk cannot serve is refused before anything is written.
+TEST_F(Cli, ConvertStoresTheActionsExecutedPerChunk) {
+  const std::string model = dir_ + "/n2.smodp";
+  const auto c = run("convert " + dir_ + "/tiny.safetensors -o " + model + " --n-exec 2");
+  ASSERT_EQ(c.status, 0) << c.out;
+  const auto i = run("inspect --json " + model);
+  ASSERT_EQ(i.status, 0) << i.out;
+  EXPECT_EQ(nlohmann::json::parse(i.out)["config"]["n_exec"].get<int>(), 2);
+
+  const int horizon = models::load_config("tiny").horizon;
+  for (int bad : {-1, horizon + 1}) {
+    const std::string out = dir_ + "/bad_n_exec.smodp";
+    const auto b = run("convert " + dir_ + "/tiny.safetensors -o " + out + " --n-exec " +
+                       std::to_string(bad));
+    EXPECT_EQ(b.status, 1) << b.out;
+    EXPECT_NE(b.out.find("--n-exec must be in [1, " + std::to_string(horizon) + "]"),
+              std::string::npos)
+        << b.out;
+    EXPECT_FALSE(std::ifstream(out).good());
+  }
+}
+
 }  // namespace
 }  // namespace smodp
 #endif

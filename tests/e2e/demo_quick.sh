@@ -23,4 +23,9 @@ head -c 40 "$out/eval_int8.json" | grep -q '"success_rate"' || { echo "eval JSON
 grep -q '"initial_states": "training"' "$out/eval_training_states.json" ||
   { echo "eval --training-states"; exit 1; }
 grep -q '"initial_states": "evaluation"' "$out/eval_int8.json" || { echo "eval states"; exit 1; }
+# A collect into a directory whose parents do not exist yet creates them.
+rm -rf "$out.nested"
+"$smodp" sim collect --suite multi --tasks 0 --demos 1 --out "$out.nested/a/b" 2>/dev/null
+[ -s "$out.nested/a/b/annotations.json" ] || { echo "collect into a new nested directory"; exit 1; }
+rm -rf "$out.nested"
 echo "1 passed, 0 failed"

@@ -1,6 +1,8 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <stdexcept>
+#include <string>
 
 #include "smodp/converter/convert.h"
 #include "smodp/models/checkpoint.h"
@@ -29,6 +31,10 @@ int run_convert(int argc, char** argv) {
                  "JSON list of {name, instruction, embedding?}: the model's task table");
   app.add_option("--skills", skills_path,
                  "JSON list of labels or {label, embedding?}: the skill read-out table");
+  int n_exec = 0;
+  app.add_option("--n-exec", n_exec,
+                 "actions executed per chunk before replanning, stored in the model for eval and "
+                 "the DDS node (default: the config's)");
   app.add_option("--created-utc", created,
                  "provenance timestamp to record instead of now (reproducible files)");
   CLI11_PARSE(app, argc, argv);
@@ -50,6 +56,12 @@ int run_convert(int argc, char** argv) {
       models::ModelConfig given;
       if (!config.empty()) given = models::load_config(config);
       ck = models::checkpoint_from_safetensors(f, input, config.empty() ? nullptr : &given);
+    }
+    if (n_exec != 0) {
+      if (n_exec < 1 || n_exec > ck.config.horizon)
+        throw std::runtime_error("--n-exec must be in [1, " + std::to_string(ck.config.horizon) +
+                                 "] (the horizon), got " + std::to_string(n_exec));
+      ck.config.n_exec = n_exec;
     }
     if (!tasks_path.empty())
       opts.tasks = converter::load_tasks_file(tasks_path, ck.config.text_dim);

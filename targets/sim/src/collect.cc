@@ -1,7 +1,6 @@
 #include "smodp/sim/collect.h"
 
 #include <hdf5.h>
-#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -10,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -235,7 +235,11 @@ CollectResult collect(const CollectOptions& o) {
   if (o.demos_per_task <= 0) throw std::runtime_error("sim collect: --demos must be positive");
   if (o.image_size < 16 || o.image_size > 512)
     throw std::runtime_error("sim collect: --image-size must be in [16, 512]");
-  ::mkdir(o.out_dir.c_str(), 0755);
+  std::error_code mkdir_error;
+  std::filesystem::create_directories(o.out_dir, mkdir_error);
+  if (mkdir_error)
+    throw std::runtime_error("sim collect: cannot create " + o.out_dir + ": " +
+                             mkdir_error.message());
   std::vector<int> tasks = o.tasks;
   if (tasks.empty())
     for (size_t t = 0; t < suite.tasks.size(); ++t) tasks.push_back(static_cast<int>(t));
