@@ -161,8 +161,8 @@ TEST_F(Cli, ConvertStoresTheActionsExecutedPerChunk) {
   const int horizon = models::load_config("tiny").horizon;
   for (int bad : {-1, horizon + 1}) {
     const std::string out = dir_ + "/bad_n_exec.smodp";
-    const auto b = run("convert " + dir_ + "/tiny.safetensors -o " + out + " --n-exec " +
-                       std::to_string(bad));
+    const auto b =
+        run("convert " + dir_ + "/tiny.safetensors -o " + out + " --n-exec " + std::to_string(bad));
     EXPECT_EQ(b.status, 1) << b.out;
     EXPECT_NE(b.out.find("--n-exec must be in [1, " + std::to_string(horizon) + "]"),
               std::string::npos)
