@@ -55,15 +55,17 @@ TEST(InitialStates, StayInEachItemsRegionWithoutOverlap) {
   for (const auto& name : suite_names()) {
     const auto s = make_suite(name);
     for (size_t t = 0; t < s.tasks.size(); ++t) {
-      const auto first = initial_state(s, static_cast<int>(t), 0);
-      for (int k = 0; k < 60; ++k) {
+      // (x, y) of every receptacle, then every object.
+      const auto positions = [&](int k) {
         const auto st = initial_state(s, static_cast<int>(t), k);
         std::vector<float> xy;
         for (const auto* v : {&st.receptacle_xy_yaw, &st.object_xy_yaw})
           for (size_t i = 0; i < v->size(); i += 3) xy.insert(xy.end(), {(*v)[i], (*v)[i + 1]});
-        std::vector<float> xy0;
-        for (const auto* v : {&first.receptacle_xy_yaw, &first.object_xy_yaw})
-          for (size_t i = 0; i < v->size(); i += 3) xy0.insert(xy0.end(), {(*v)[i], (*v)[i + 1]});
+        return xy;
+      };
+      const auto xy0 = positions(0);
+      for (int k = 0; k < 60; ++k) {
+        const auto xy = positions(k);
         ASSERT_EQ(xy.size(), xy0.size());
         for (size_t i = 0; i < xy.size(); i += 2) {
           // Two states differ by at most twice the +-2.5 cm region per axis.

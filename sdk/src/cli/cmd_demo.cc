@@ -9,10 +9,11 @@
 #include <nlohmann/json.hpp>
 
 #if __has_include("smodp/trainer/train.h") && __has_include("smodp/converter/convert.h") && \
-    SMODP_HAVE_SIM
+                                                            SMODP_HAVE_SIM
 #define SMODP_HAVE_DEMO 1
 #include "smodp/converter/convert.h"
 #include "smodp/models/checkpoint.h"
+#include "smodp/models/config_json.h"
 #include "smodp/models/tensors.h"
 #include "smodp/sdk/policy_runner.h"
 #include "smodp/sim/collect.h"
@@ -44,6 +45,9 @@ struct DemoOptions {
   double train_minutes = 15.0;
   int batch = 32;
   int episodes = 5;
+  // Replanning after 2 of the chunk's actions instead of the config's 8 lifts closed-loop
+  // success on this simulator (docs/results.md); the converted models carry it.
+  int n_exec = 2;
   std::vector<int> tasks;
   uint64_t seed = 0;
 };
@@ -61,8 +65,8 @@ double skill_accuracy(const std::string& model, const std::string& data_dir,
   auto runner = sdk::PolicyRunner::load(model, sdk::RunnerOptions(), &err);
   if (!runner) throw std::runtime_error(err);
   const auto& cfg = runner->config();
-  const auto demos = trainer::read_demos(trainer::expand_data_paths({data_dir}),
-                                         trainer::DataOptions(), &cfg);
+  const auto demos =
+      trainer::read_demos(trainer::expand_data_paths({data_dir}), trainer::DataOptions(), &cfg);
   const auto ann = trainer::AnnotationSet::load(annotations);
   int correct = 0, total = 0;
   std::vector<const uint8_t*> images(static_cast<size_t>(cfg.n_views) * cfg.n_frames);
@@ -98,8 +102,8 @@ double skill_accuracy(const std::string& model, const std::string& data_dir,
 
 // The task and skill tables come from the training run, so the model carries the same
 // embeddings it was trained with.
-void convert_to(const models::Checkpoint& ck, const std::string& ckpt_path,
-                converter::Quantize q, const std::string& run_dir, const std::string& out) {
+void convert_to(const models::Checkpoint& ck, const std::string& ckpt_path, converter::Quantize q,
+                const std::string& run_dir, const std::string& out) {
   converter::ConvertOptions co;
   co.quantize = q;
   co.tasks = converter::load_tasks_file(run_dir + "/tasks.json", ck.config.text_dim);
@@ -161,12 +165,17 @@ void expert_profile_table(const std::string& model, const std::string& data,
 int demo(const DemoOptions& o) {
   const auto t0 = Clock::now();
   namespace fs = std::filesystem;
+  const int horizon = models::load_config(o.config).horizon;
+  if (o.n_exec > horizon)
+    throw std::runtime_error("--n-exec must not exceed the " + o.config + " horizon (" +
+                             std::to_string(horizon) + ")");
   fs::create_directories(o.out);
   const std::string data = o.out + "/data", heldout = o.out + "/heldout", run = o.out + "/train";
   const int n = 6;
 
-  banner(1, n, "collecting scripted demonstrations (suite multi, " + std::to_string(o.demos) +
-                   " per task, " + std::to_string(o.image_size) + " px)");
+  banner(1, n,
+         "collecting scripted demonstrations (suite multi, " + std::to_string(o.demos) +
+             " per task, " + std::to_string(o.image_size) + " px)");
   sim::CollectOptions co;
   co.suite = "multi";
   co.demos_per_task = o.demos;
@@ -185,8 +194,9 @@ int demo(const DemoOptions& o) {
 
   char minutes_text[32];
   std::snprintf(minutes_text, sizeof(minutes_text), "%g", o.train_minutes);
-  banner(2, n, "training config " + o.config + " (at most " + std::to_string(o.steps) +
-                   " steps or " + minutes_text + " minutes)");
+  banner(2, n,
+         "training config " + o.config + " (at most " + std::to_string(o.steps) + " steps or " +
+             minutes_text + " minutes)");
   trainer::TrainOptions to;
   to.config = o.config;
   to.data = {data};
@@ -204,12 +214,15 @@ int demo(const DemoOptions& o) {
 
   banner(3, n, "converting: float32 and int8 experts");
   const std::string ckpt = run + "/model.safetensors";
-  const auto ck = models::read_checkpoint(ckpt);
+  auto ck = models::read_checkpoint(ckpt);
+  ck.config.n_exec = o.n_exec;
   const std::string fp32 = o.out + "/policy_fp32.smodp", int8 = o.out + "/policy_int8.smodp";
   convert_to(ck, ckpt, converter::Quantize::kNone, run, fp32);
   convert_to(ck, ckpt, converter::Quantize::kExperts, run, int8);
 
-  banner(4, n, "closed-loop evaluation, " + std::to_string(o.episodes) + " episodes per task");
+  banner(4, n,
+         "closed-loop evaluation, " + std::to_string(o.episodes) + " episodes per task, " +
+             std::to_string(o.n_exec) + " actions per chunk before replanning");
   sim::EvalOptions eo;
   eo.suite = "multi";
   eo.episodes = o.episodes;
@@ -238,16 +251,21 @@ int demo(const DemoOptions& o) {
 
   const double minutes = std::chrono::duration<double>(Clock::now() - t0).count() / 60.0;
   std::printf("\n== summary\n");
-  std::printf("  success rate float32  %.3f (%d/%d)\n", r32.success_rate, r32.successes, r32.episodes);
+  std::printf("  success rate float32  %.3f (%d/%d)\n", r32.success_rate, r32.successes,
+              r32.episodes);
   std::printf("  success rate int8     %.3f (%d/%d)\n", r8.success_rate, r8.successes, r8.episodes);
   std::printf("  policy latency        %.2f ms float32, %.2f ms int8 per chunk (median)\n",
               r32.act_ms_median, r8.act_ms_median);
   std::printf("  skill accuracy        %.1f%%\n", 100 * acc);
   std::printf("  wall time             %.1f min; outputs in %s\n", minutes, o.out.c_str());
-  nlohmann::json j = {{"success_rate_fp32", r32.success_rate}, {"success_rate_int8", r8.success_rate},
-                      {"skill_accuracy", acc}, {"train_steps", ts.end_step},
-                      {"wall_minutes", minutes}, {"act_ms_fp32", r32.act_ms_median},
-                      {"act_ms_int8", r8.act_ms_median}};
+  nlohmann::json j = {{"success_rate_fp32", r32.success_rate},
+                      {"success_rate_int8", r8.success_rate},
+                      {"skill_accuracy", acc},
+                      {"train_steps", ts.end_step},
+                      {"wall_minutes", minutes},
+                      {"act_ms_fp32", r32.act_ms_median},
+                      {"act_ms_int8", r8.act_ms_median},
+                      {"n_exec", o.n_exec}};
   std::ofstream(o.out + "/summary.json") << j.dump(2) << "\n";
   return 0;
 }
@@ -255,19 +273,26 @@ int demo(const DemoOptions& o) {
 }  // namespace
 
 int run_demo(int argc, char** argv) {
-  CLI::App app{"The whole pipeline on the simulated robot: collect demonstrations, train, "
-               "convert to int8, evaluate closed loop (float32 and int8 side by side), report "
-               "the predicted-skill accuracy and the memory per expert.",
-               "smodp demo"};
+  CLI::App app{
+      "The whole pipeline on the simulated robot: collect demonstrations, train, "
+      "convert to int8, evaluate closed loop (float32 and int8 side by side), report "
+      "the predicted-skill accuracy and the memory per expert.",
+      "smodp demo"};
   DemoOptions o;
   bool quick = false;
   app.add_option("--out", o.out, "output directory")->capture_default_str();
-  app.add_option("--config", o.config, "model config to train (tiny or edge)")->capture_default_str();
+  app.add_option("--config", o.config, "model config to train (tiny or edge)")
+      ->capture_default_str();
   app.add_option("--demos", o.demos, "demonstrations per task")->capture_default_str();
   app.add_option("--steps", o.steps, "training steps at most")->capture_default_str();
-  app.add_option("--train-minutes", o.train_minutes, "training time at most")->capture_default_str();
+  app.add_option("--train-minutes", o.train_minutes, "training time at most")
+      ->capture_default_str();
   app.add_option("--batch", o.batch, "training batch")->capture_default_str();
   app.add_option("--episodes", o.episodes, "evaluation episodes per task")->capture_default_str();
+  app.add_option("--n-exec", o.n_exec,
+                 "actions executed per chunk before replanning, stored in the converted models")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   app.add_option("--tasks", o.tasks, "task indices of the multi suite (default: all)");
   app.add_option("--seed", o.seed, "seed")->capture_default_str();
   app.add_flag("--quick", quick, "a minute-long run that checks everything connects (tiny model)");
@@ -286,7 +311,8 @@ int run_demo(int argc, char** argv) {
 }
 #else
 int run_demo(int, char**) {
-  std::fprintf(stderr, "smodp demo: needs the trainer, the converter and the simulator in this build\n");
+  std::fprintf(stderr,
+               "smodp demo: needs the trainer, the converter and the simulator in this build\n");
   return 2;
 }
 #endif
