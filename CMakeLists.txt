@@ -1,5 +1,6 @@
 cmake_minimum_required(VERSION 3.22)
-project(smodp VERSION 0.1.0 LANGUAGES C CXX)
+project(smodp VERSION 0.2.0 LANGUAGES C CXX)
+include(GNUInstallDirs)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -9,10 +10,11 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-# Parts a small target can leave out. SMODP_RUNTIME_ONLY builds models/ (core), runtime/
-# and their tests, with no dependency beyond the C++ standard library and FlatBuffers'
-# headers: the configuration used for cross builds (targets/aarch64).
-option(SMODP_RUNTIME_ONLY "Build only the runtime and its tests" OFF)
+# Parts a small target can leave out. SMODP_RUNTIME_ONLY builds models/ (core), runtime/, the
+# SDK library (PolicyRunner, libsmodp.so) and their tests, with no dependency beyond the C++
+# standard library and FlatBuffers' headers: the configuration used for cross builds
+# (targets/aarch64).
+option(SMODP_RUNTIME_ONLY "Build only the runtime, the SDK library and their tests" OFF)
 option(SMODP_BUILD_TRAINER "Build the C++ trainer (Eigen)" ON)
 option(SMODP_TRAINER_NATIVE "Compile the trainer's matrix products for the build machine's CPU" ON)
 option(SMODP_BUILD_SIM "Build the MuJoCo simulated robot" ON)
@@ -43,6 +45,9 @@ endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-format-truncation)
 set(SMODP_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 set(SMODP_TOOL_VERSION ${PROJECT_VERSION})
+# smodp/version.h for the C API and the tool (one version for the whole SDK).
+set(SMODP_GENERATED_INCLUDE_DIR ${CMAKE_BINARY_DIR}/include)
+configure_file(sdk/include/smodp/version.h.in ${SMODP_GENERATED_INCLUDE_DIR}/smodp/version.h @ONLY)
 
 if(SMODP_BUILD_TESTS)
   enable_testing()
@@ -67,15 +72,19 @@ endif()
 add_subdirectory(models)
 add_subdirectory(runtime)
 if(NOT SMODP_RUNTIME_ONLY)
-  foreach(part converter trainer sdk targets)
-    if(part STREQUAL "trainer" AND NOT SMODP_BUILD_TRAINER)
-      continue()
-    endif()
-    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
-      add_subdirectory(${part})
-    endif()
-  endforeach()
+  add_subdirectory(converter)
+  if(SMODP_BUILD_TRAINER)
+    add_subdirectory(trainer)
+  endif()
+endif()
+# The SDK library (PolicyRunner, libsmodp.so) needs only the runtime, so it is part of the
+# runtime-only and cross builds too; its OpenCV and DDS parts follow their options.
+add_subdirectory(sdk)
+if(NOT SMODP_RUNTIME_ONLY)
+  add_subdirectory(targets)
+  add_subdirectory(apps)
 endif()
 if(SMODP_BUILD_TESTS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/CMakeLists.txt)
   add_subdirectory(tests)
 endif()
+include(cmake/install.cmake)

@@ -21,7 +21,9 @@ target_include_directories(smodp_schema SYSTEM INTERFACE ${FLATBUFFERS_INCLUDE_D
 
 add_library(smodp_models_core STATIC src/config.cc src/tensors.cc src/diffusion.cc src/crc32c.cc
                                      src/text_encoder.cc)
-target_include_directories(smodp_models_core PUBLIC include)
+target_include_directories(smodp_models_core PUBLIC
+                           $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 
 if(NOT SMODP_RUNTIME_ONLY)
   # The built-in configs are compiled in, so `--config tiny` works from any directory.

@@ -2,7 +2,7 @@
 # Installs every Debian 12 package the project builds, tests and runs with. Idempotent.
 set -euo pipefail
 packages=(
-  build-essential cmake ninja-build clang pkg-config
+  build-essential cmake ninja-build clang pkg-config dpkg-dev file
   libgtest-dev libgmock-dev libbenchmark-dev
   flatbuffers-compiler libflatbuffers-dev
   libeigen3-dev nlohmann-json3-dev libcli11-dev

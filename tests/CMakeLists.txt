@@ -5,7 +5,9 @@ set(SMODP_TESTS_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 function(smodp_add_test name)
   cmake_parse_arguments(T "SERIAL" "" "LIBS" ${ARGN})
   add_executable(${name} ${T_UNPARSED_ARGUMENTS})
-  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest_main)
+  # smodp_schema: tests build and corrupt model files through the generated schema, which the
+  # runtime keeps private.
+  target_link_libraries(${name} PRIVATE ${T_LIBS} smodp_schema GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${SMODP_TESTS_DIR})  # common/ helpers
   target_compile_definitions(${name} PRIVATE SMODP_SOURCE_DIR="${SMODP_SOURCE_DIR}")
   # Tests recompute runtime results bit for bit (de-normalisation, epilogues), so they must not

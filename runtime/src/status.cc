@@ -22,6 +22,8 @@ const char* to_string(ErrorCode c) {
       return "unknown task";
     case ErrorCode::kInternal:
       return "internal error";
+    case ErrorCode::kIo:
+      return "i/o error";
   }
   return "unknown error";
 }

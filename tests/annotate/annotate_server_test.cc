@@ -7,12 +7,12 @@
 #include <nlohmann/json.hpp>
 
 #include "fixture.h"
-#include "smodp/sdk/annotate.h"
+#include "smodp/annotate/annotate.h"
 #if SMODP_TEST_WITH_TRAINER
 #include "smodp/trainer/annotations.h"
 #endif
 
-namespace smodp::sdk {
+namespace smodp::annotate {
 namespace {
 
 namespace fs = std::filesystem;
@@ -371,4 +371,4 @@ TEST_F(AnnotateServer, ReadsFramesStrided) {
 }
 
 }  // namespace
-}  // namespace smodp::sdk
+}  // namespace smodp::annotate

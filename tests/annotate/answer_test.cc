@@ -6,11 +6,11 @@
 #include <regex>
 #include <set>
 
-#include "../../sdk/src/annotate/internal.h"
-#include "../../sdk/src/annotate/prompts.h"
-#include "smodp/sdk/annotate.h"
+#include "../../apps/annotate/src/internal.h"
+#include "../../apps/annotate/src/prompts.h"
+#include "smodp/annotate/annotate.h"
 
-namespace smodp::sdk {
+namespace smodp::annotate {
 namespace {
 
 const char* kGood = R"({"task_skill_count": 3, "skill_details": [
@@ -306,4 +306,4 @@ TEST(AnnotateCheck, FindsMissingDemosBadCoverageAndInconsistentTasks) {
 }
 
 }  // namespace
-}  // namespace smodp::sdk
+}  // namespace smodp::annotate

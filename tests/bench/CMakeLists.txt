@@ -5,7 +5,7 @@ endif()
 find_package(benchmark REQUIRED)
 
 add_executable(bench_kernels bench_kernels.cc)
-target_link_libraries(bench_kernels PRIVATE smodp_kernels benchmark::benchmark)
+target_link_libraries(bench_kernels PRIVATE smodp_runtime smodp_kernels benchmark::benchmark)
 target_include_directories(bench_kernels PRIVATE ${SMODP_SOURCE_DIR}/runtime/src)
 
 if(TARGET smodp_converter)

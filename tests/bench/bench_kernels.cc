@@ -11,9 +11,9 @@
 #include <string>
 #include <vector>
 
-#include "kernels/floor.h"
 #include "kernels/kernels.h"
 #include "smodp/runtime/kernels.h"
+#include "smodp/runtime/tools.h"
 
 namespace smodp::runtime::kernels {
 namespace {

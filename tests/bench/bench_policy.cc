@@ -9,7 +9,6 @@
 #include <string>
 #include <vector>
 
-#include "kernels/floor.h"
 #include "smodp/converter/convert.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
@@ -17,6 +16,7 @@
 #include "smodp/runtime/cost.h"
 #include "smodp/runtime/model.h"
 #include "smodp/runtime/policy.h"
+#include "smodp/runtime/tools.h"
 
 namespace {
 
@@ -49,7 +49,7 @@ Loaded& model(const std::string& config, converter::Quantize q) {
 double read_gbps() {
   static const double v = [] {
     std::vector<uint8_t> buf(size_t{256} << 20, 1);
-    return runtime::kernels::measure_read_bandwidth(buf.data(), buf.size());
+    return runtime::measure_read_bandwidth(buf.data(), buf.size());
   }();
   return v;
 }
@@ -92,7 +92,7 @@ void run(benchmark::State& state, const std::string& config, bool int8_sparse) {
   }
   const auto cost = runtime::chunk_cost(m.view, !int8_sparse);
   const double gbps = read_gbps();
-  const double rate = runtime::kernels::measure_i8_mac_rate(p.kernel_path());
+  const double rate = runtime::measure_i8_mac_rate(p.kernel_path());
   const double floor_ms = std::max(cost.weight_bytes / (gbps * 1e9), cost.macs / rate) * 1e3;
   state.counters["weight_MB"] = cost.weight_bytes / 1e6;
   state.counters["GMAC"] = cost.macs / 1e9;

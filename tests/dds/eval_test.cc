@@ -104,9 +104,9 @@ TEST(EvalViaDds, SameEpisodesAsTheInProcessEval) {
     EXPECT_DOUBLE_EQ(via.eval.tasks[i].mean_steps, t["mean_steps"].get<double>()) << t["name"];
   }
   EXPECT_EQ(via.seed_mismatches, 0);
-  std::string err;
-  auto runner = sdk::PolicyRunner::load(model, sdk::RunnerOptions{}, &err);
-  ASSERT_TRUE(runner) << err;
+  std::unique_ptr<sdk::PolicyRunner> runner;
+  const runtime::Status load = sdk::PolicyRunner::load(model, sdk::RunnerOptions{}, &runner);
+  ASSERT_TRUE(load.ok()) << load.message;
   ASSERT_EQ(via.episodes.size(), 4u);
   for (size_t i = 0; i < via.episodes.size(); ++i) {
     const auto& v = via.episodes[i];

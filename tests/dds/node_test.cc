@@ -37,9 +37,9 @@ class NodeTest : public ::testing::Test {
   // What the node must compute: the same images, proprio, task and seed in process.
   std::vector<float> expected(const std::vector<uint8_t>& img, const std::vector<double>& pos,
                               uint64_t seed) {
-    std::string err;
-    auto r = sdk::PolicyRunner::load(*model_, sdk::RunnerOptions{}, &err);
-    EXPECT_TRUE(r) << err;
+    std::unique_ptr<sdk::PolicyRunner> r;
+    const runtime::Status s = sdk::PolicyRunner::load(*model_, sdk::RunnerOptions{}, &r);
+    EXPECT_TRUE(s.ok()) << s.message;
     const uint8_t* imgs[2] = {img.data(), img.data()};
     float proprio[9];
     for (int i = 0; i < 9; ++i) proprio[i] = static_cast<float>(pos[i]);

@@ -3,6 +3,7 @@
 smodp_add_test(runtime_policy_test policy_test.cc LIBS smodp_runtime)
 smodp_add_test(runtime_alloc_test alloc_test.cc LIBS smodp_runtime)
 target_include_directories(runtime_policy_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+smodp_add_test(runtime_tools_test tools_test.cc LIBS smodp_runtime)
 smodp_add_test(runtime_conv_test conv_test.cc LIBS smodp_runtime)
 target_include_directories(runtime_conv_test PRIVATE ${SMODP_SOURCE_DIR}/runtime/src)
 if(TARGET smodp_reference)

@@ -1,78 +1,51 @@
 #include "smodp/sdk/policy_runner.h"
 
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
-#include <cerrno>
 #include <cstdlib>
-#include <cstring>
 
 namespace smodp::sdk {
 
-std::unique_ptr<MappedFile> MappedFile::open(const std::string& path, std::string* error) {
-  const int fd = ::open(path.c_str(), O_RDONLY);
-  if (fd < 0) {
-    *error = path + ": " + std::strerror(errno);
-    return nullptr;
-  }
-  struct stat st;
-  if (::fstat(fd, &st) != 0 || st.st_size <= 0) {
-    *error = path + ": empty or unreadable file";
-    ::close(fd);
-    return nullptr;
-  }
-  void* p = ::mmap(nullptr, static_cast<size_t>(st.st_size), PROT_READ, MAP_PRIVATE, fd, 0);
-  ::close(fd);
-  if (p == MAP_FAILED) {
-    *error = path + ": cannot map: " + std::strerror(errno);
-    return nullptr;
-  }
-  std::unique_ptr<MappedFile> f(new MappedFile);
-  f->data_ = static_cast<const uint8_t*>(p);
-  f->size_ = static_cast<size_t>(st.st_size);
-  return f;
-}
-
-MappedFile::~MappedFile() {
-  if (data_) ::munmap(const_cast<uint8_t*>(data_), size_);
-}
-
-std::unique_ptr<PolicyRunner> PolicyRunner::load(const std::string& model_path,
-                                                 const RunnerOptions& opts, std::string* error) {
+runtime::Status PolicyRunner::load(const std::string& model_path, const RunnerOptions& opts,
+                                   std::unique_ptr<PolicyRunner>* out) {
+  using runtime::ErrorCode;
+  using runtime::Status;
+  if (!out) return Status::Error(ErrorCode::kInvalidArgument, "null output");
+  out->reset();
   std::unique_ptr<PolicyRunner> r(new PolicyRunner);
-  r->file_ = MappedFile::open(model_path, error);
-  if (!r->file_) return nullptr;
   runtime::LoadOptions lo;
   lo.verify_checksums = opts.verify_checksums;
-  runtime::Status s = runtime::load_model(r->file_->data(), r->file_->size(), &r->view_, lo);
-  if (!s.ok()) {
-    *error = model_path + ": " + runtime::to_string(s.code) + ": " + s.message;
-    return nullptr;
+  Status s = runtime::ModelFile::open(model_path.c_str(), &r->model_, lo);
+  if (!s.ok()) return s;
+  const uint64_t need = r->model_.view().arena_bytes();
+  void* arena = opts.arena;
+  if (arena) {
+    if (opts.arena_bytes < need)
+      return Status::Error(
+          ErrorCode::kArenaTooSmall, "%s: the caller's arena holds %zu bytes, the model needs %llu",
+          model_path.c_str(), opts.arena_bytes, static_cast<unsigned long long>(need));
+    r->arena_bytes_ = opts.arena_bytes;
+  } else {
+    const size_t a = runtime::kArenaAlignment;
+    r->arena_bytes_ = static_cast<size_t>(need);
+    r->owned_arena_ = std::aligned_alloc(a, (r->arena_bytes_ + a - 1) / a * a);
+    if (!r->owned_arena_)
+      return Status::Error(ErrorCode::kIo, "%s: cannot allocate the arena (%zu bytes)",
+                           model_path.c_str(), r->arena_bytes_);
+    arena = r->owned_arena_;
   }
-  r->arena_bytes_ = r->view_.arena_bytes();
-  r->arena_ = std::aligned_alloc(runtime::kArenaAlignment,
-                                 (r->arena_bytes_ + runtime::kArenaAlignment - 1) /
-                                     runtime::kArenaAlignment * runtime::kArenaAlignment);
-  if (!r->arena_) {
-    *error = "cannot allocate the arena (" + std::to_string(r->arena_bytes_) + " bytes)";
-    return nullptr;
-  }
-  s = runtime::Policy::create(r->view_, r->arena_, r->arena_bytes_, opts.policy, &r->policy_);
-  if (!s.ok()) {
-    *error = model_path + ": " + runtime::to_string(s.code) + ": " + s.message;
-    return nullptr;
-  }
-  return r;
+  s = runtime::Policy::create(r->model_.view(), arena, r->arena_bytes_, opts.policy, &r->policy_);
+  if (!s.ok())
+    return Status::Error(s.code, "%s: %s: %s", model_path.c_str(), runtime::to_string(s.code),
+                         s.message);
+  *out = std::move(r);
+  return Status::Ok();
 }
 
 PolicyRunner::~PolicyRunner() {
-  std::free(arena_);
+  std::free(owned_arena_);
 }
 
 int PolicyRunner::find_task(const std::string& name) const {
-  return view_.find_task(name.c_str());
+  return model_.view().find_task(name.c_str());
 }
 
 }  // namespace smodp::sdk

@@ -1,9 +1,11 @@
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <new>
 #include <string>
 #include <vector>
 
+#include "smodp/runtime/model_file.h"
 #include "smodp/sdk/policy_runner.h"
 #include "smodp/smodp.h"
 #if SMODP_HAVE_PREPROCESS
@@ -47,18 +49,30 @@ smodp_status from_code(ErrorCode c) {
       return SMODP_ERR_UNKNOWN_TASK;
     case ErrorCode::kInternal:
       return SMODP_ERR_INTERNAL;
+    case ErrorCode::kIo:
+      return SMODP_ERR_IO;
   }
   return SMODP_ERR_INTERNAL;
 }
 
-// PolicyRunner::load reports "path: <code name>: message"; recover the code from the name.
-smodp_status classify_load_error(const std::string& msg) {
-  for (ErrorCode c :
-       {ErrorCode::kCorruptModel, ErrorCode::kChecksumMismatch, ErrorCode::kUnsupportedModel,
-        ErrorCode::kArenaTooSmall, ErrorCode::kInvalidArgument, ErrorCode::kInternal})
-    if (msg.find(std::string(": ") + smodp::runtime::to_string(c) + ":") != std::string::npos)
-      return from_code(c);
-  return SMODP_ERR_IO;
+// A struct the caller passes in: the defaults, overwritten by the first struct_size bytes the
+// caller's header knew of. False for a struct_size too small to hold struct_size itself.
+template <typename T>
+bool read_versioned(const T* in, T* out) {
+  if (in->struct_size < sizeof(size_t)) return false;
+  std::memcpy(static_cast<void*>(out), in, std::min(in->struct_size, sizeof(T)));
+  out->struct_size = sizeof(T);
+  return true;
+}
+
+// A struct the library fills: only the first struct_size bytes the caller has room for.
+template <typename T>
+bool write_versioned(const T& full, T* out) {
+  const size_t n = out->struct_size;
+  if (n < sizeof(size_t)) return false;
+  std::memcpy(static_cast<void*>(out), &full, std::min(n, sizeof(T)));
+  out->struct_size = n;
+  return true;
 }
 
 smodp_status fail(smodp_policy* p, smodp_status s, const std::string& msg) {
@@ -70,11 +84,55 @@ smodp_status fail(smodp_policy* p, smodp_status s, const std::string& msg) {
 
 extern "C" {
 
+const char* smodp_version(void) {
+  return SMODP_VERSION_STRING;
+}
+
 void smodp_options_init(smodp_options* o) {
   if (!o) return;
+  std::memset(o, 0, sizeof(*o));
+  o->struct_size = sizeof(*o);
   o->kernel = "auto";
   o->fp32 = 0;
   o->verify_checksums = 1;
+  o->threads = 1;
+}
+
+void smodp_model_info_init(smodp_model_info* info) {
+  if (!info) return;
+  std::memset(info, 0, sizeof(*info));
+  info->struct_size = sizeof(*info);
+}
+
+void smodp_observation_init(smodp_observation* obs) {
+  if (!obs) return;
+  std::memset(obs, 0, sizeof(*obs));
+  obs->struct_size = sizeof(*obs);
+}
+
+void smodp_act_info_init(smodp_act_info* info) {
+  if (!info) return;
+  std::memset(info, 0, sizeof(*info));
+  info->struct_size = sizeof(*info);
+  info->skill_index = -1;
+}
+
+smodp_status smodp_arena_bytes(const char* path, size_t* out_bytes) {
+  g_open_error.clear();
+  if (!path || !out_bytes) {
+    g_open_error = "smodp_arena_bytes: null path or out_bytes";
+    return SMODP_ERR_INVALID_ARGUMENT;
+  }
+  smodp::runtime::MappedFile file;
+  smodp::runtime::Status s = smodp::runtime::MappedFile::open(path, &file);
+  uint64_t bytes = 0;
+  if (s.ok()) s = smodp::runtime::peek_arena_bytes(file.data(), file.size(), &bytes);
+  if (!s.ok()) {
+    g_open_error = std::string("smodp_arena_bytes: ") + path + ": " + s.message;
+    return from_code(s.code);
+  }
+  *out_bytes = static_cast<size_t>(bytes);
+  return SMODP_OK;
 }
 
 smodp_status smodp_open(const char* path, const smodp_options* options, smodp_policy** out) {
@@ -86,12 +144,22 @@ smodp_status smodp_open(const char* path, const smodp_options* options, smodp_po
   *out = nullptr;
   smodp_options o;
   smodp_options_init(&o);
-  if (options) o = *options;
+  if (options && !read_versioned(options, &o)) {
+    g_open_error = "smodp_open: options.struct_size is not set (call smodp_options_init)";
+    return SMODP_ERR_INVALID_ARGUMENT;
+  }
   smodp::sdk::RunnerOptions ro;
   ro.policy.fp32 = o.fp32 != 0;
+  ro.policy.threads = o.threads;
   ro.verify_checksums = o.verify_checksums != 0;
+  ro.arena = o.arena;
+  ro.arena_bytes = o.arena_bytes;
   if (o.kernel && !smodp::runtime::parse_kernel_path(o.kernel, &ro.policy.kernel)) {
     g_open_error = std::string("smodp_open: unknown kernel '") + o.kernel + "'";
+    return SMODP_ERR_INVALID_ARGUMENT;
+  }
+  if (o.threads < 1) {
+    g_open_error = "smodp_open: threads must be at least 1";
     return SMODP_ERR_INVALID_ARGUMENT;
   }
   smodp_policy* p = new (std::nothrow) smodp_policy;
@@ -100,12 +168,11 @@ smodp_status smodp_open(const char* path, const smodp_options* options, smodp_po
     return SMODP_ERR_IO;
   }
   try {
-    std::string err;
-    p->runner = smodp::sdk::PolicyRunner::load(path, ro, &err);
-    if (!p->runner) {
-      g_open_error = err;
+    const smodp::runtime::Status s = smodp::sdk::PolicyRunner::load(path, ro, &p->runner);
+    if (!s.ok()) {
+      g_open_error = s.message;
       delete p;
-      return classify_load_error(err);
+      return from_code(s.code);
     }
     const auto& c = p->runner->config();
     const size_t n = static_cast<size_t>(c.n_views) * c.n_frames;
@@ -124,9 +191,12 @@ smodp_status smodp_open(const char* path, const smodp_options* options, smodp_po
   return SMODP_OK;
 }
 
-smodp_status smodp_info(const smodp_policy* p, smodp_model_info* out) {
-  if (!p || !out) return SMODP_ERR_INVALID_ARGUMENT;
+smodp_status smodp_info(const smodp_policy* p, smodp_model_info* info) {
+  if (!p || !info) return SMODP_ERR_INVALID_ARGUMENT;
   const auto& c = p->runner->config();
+  smodp_model_info full;
+  smodp_model_info_init(&full);
+  smodp_model_info* out = &full;
   out->horizon = c.horizon;
   out->action_dim = c.action_dim;
   out->n_exec = c.n_exec;
@@ -140,16 +210,28 @@ smodp_status smodp_info(const smodp_policy* p, smodp_model_info* out) {
   out->top_k = c.top_k;
   out->task_count = p->runner->view().task_count();
   out->arena_bytes = p->runner->arena_bytes();
-  return SMODP_OK;
+  return write_versioned(full, info) ? SMODP_OK : SMODP_ERR_INVALID_ARGUMENT;
 }
 
-smodp_status smodp_act(smodp_policy* p, const uint8_t* const* images, int n_images, int width,
-                       int height, const float* proprio, int proprio_dim, const char* task,
-                       const float* embedding, int embedding_dim, uint64_t seed, float* out_actions,
-                       size_t out_len, smodp_act_info* out_info) {
+smodp_status smodp_act(smodp_policy* p, const smodp_observation* observation, uint64_t seed,
+                       float* out_actions, size_t out_len, smodp_act_info* out_info) {
   if (!p) return SMODP_ERR_INVALID_ARGUMENT;
   p->error.clear();
   const auto& c = p->runner->config();
+  smodp_observation ob;
+  smodp_observation_init(&ob);
+  if (!observation) return fail(p, SMODP_ERR_INVALID_ARGUMENT, "smodp_act: null observation");
+  if (!read_versioned(observation, &ob))
+    return fail(p, SMODP_ERR_INVALID_ARGUMENT,
+                "smodp_act: observation.struct_size is not set (call smodp_observation_init)");
+  if (out_info && out_info->struct_size < sizeof(size_t))
+    return fail(p, SMODP_ERR_INVALID_ARGUMENT,
+                "smodp_act: out_info.struct_size is not set (call smodp_act_info_init)");
+  const uint8_t* const* images = ob.images;
+  const int n_images = ob.n_images;
+  int width = ob.width, height = ob.height;
+  const float* proprio = ob.proprio;
+  const char* task = ob.task;
   if (!images || !proprio || !out_actions)
     return fail(p, SMODP_ERR_INVALID_ARGUMENT, "smodp_act: null images, proprio or out_actions");
   const size_t need = static_cast<size_t>(c.horizon) * c.action_dim;
@@ -195,9 +277,9 @@ smodp_status smodp_act(smodp_policy* p, const uint8_t* const* images, int n_imag
       return fail(p, SMODP_ERR_UNKNOWN_TASK, std::string("smodp_act: unknown task '") + task + "'");
     goal = smodp::runtime::Goal::task(idx);
   } else {
-    if (!embedding)
+    if (!ob.embedding)
       return fail(p, SMODP_ERR_INVALID_ARGUMENT, "smodp_act: neither a task nor an embedding");
-    goal = smodp::runtime::Goal::raw(embedding, embedding_dim);
+    goal = smodp::runtime::Goal::raw(ob.embedding, ob.embedding_dim);
   }
   smodp::runtime::Observation obs;
   obs.images = p->ptrs.data();
@@ -205,26 +287,36 @@ smodp_status smodp_act(smodp_policy* p, const uint8_t* const* images, int n_imag
   obs.image_width = width;
   obs.image_height = height;
   obs.proprio = proprio;
-  obs.proprio_dim = proprio_dim;
+  obs.proprio_dim = ob.proprio_dim;
   smodp::runtime::ActResult r;
   const smodp::runtime::Status s = p->runner->act(obs, goal, seed, &r);
   if (!s.ok()) return fail(p, from_code(s.code), std::string("smodp_act: ") + s.message);
   std::memcpy(out_actions, r.actions, need * sizeof(float));
   if (out_info) {
-    std::memset(out_info, 0, sizeof(*out_info));
-    out_info->horizon = r.horizon;
-    out_info->action_dim = r.action_dim;
-    out_info->skill_index = r.skill_index;
-    out_info->skill_cosine = r.skill_cosine;
-    if (r.skill_label) std::strncpy(out_info->skill_label, r.skill_label, SMODP_LABEL_LEN - 1);
-    out_info->n_layers = r.n_layers;
-    out_info->top_k = r.top_k;
+    smodp_act_info full;
+    smodp_act_info_init(&full);
+    smodp_act_info* info = &full;
+    info->horizon = r.horizon;
+    info->action_dim = r.action_dim;
+    info->skill_index = r.skill_index;
+    info->skill_cosine = r.skill_cosine;
+    if (r.skill_label) std::strncpy(info->skill_label, r.skill_label, SMODP_LABEL_LEN - 1);
+    info->n_layers = r.n_layers;
+    info->top_k = r.top_k;
     const int slots = r.n_layers * r.top_k;
     for (int i = 0; i < slots && i < SMODP_MAX_EXPERT_SLOTS; ++i) {
-      out_info->experts[i] = r.experts ? r.experts[i] : -1;
-      out_info->gates[i] = r.gates ? r.gates[i] : 0.0f;
+      info->experts[i] = r.experts ? r.experts[i] : -1;
+      info->gates[i] = r.gates ? r.gates[i] : 0.0f;
     }
+    write_versioned(full, out_info);
   }
+  return SMODP_OK;
+}
+
+smodp_status smodp_reset(smodp_policy* p) {
+  if (!p) return SMODP_ERR_INVALID_ARGUMENT;
+  p->error.clear();
+  p->runner->reset();
   return SMODP_OK;
 }
 

@@ -13,9 +13,12 @@ idlc_generate(TARGET smodp_dds_types FILES ${SMODP_IDL_FILES} INCLUDES ${SMODP_I
               DEFAULT_EXTENSIBILITY final)
 
 add_library(smodp_dds STATIC participant.cc node_config.cc node.cc node_publish.cc)
-target_include_directories(smodp_dds PUBLIC include)
-target_link_libraries(smodp_dds PUBLIC smodp_dds_types CycloneDDS::ddsc smodp_sdk
-                      PRIVATE smodp_preprocess smodp_models_io nlohmann_json::nlohmann_json
+# Installed, the generated message headers live in include/smodp/dds/msgs and their code is
+# inside libsmodp_dds.a.
+target_include_directories(smodp_dds PUBLIC
+                           $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/smodp/dds/msgs>)
+target_link_libraries(smodp_dds PUBLIC $<BUILD_INTERFACE:smodp_dds_types> CycloneDDS::ddsc smodp_sdk
+                      PRIVATE smodp_preprocess $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>
                               Threads::Threads)
-target_compile_definitions(smodp_dds PUBLIC
-                           SMODP_DDS_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../config")

@@ -32,9 +32,8 @@ PolicyNode::Impl::Impl(const std::string& path, const NodeConfig& c)
   sdk::RunnerOptions ro;
   if (!runtime::parse_kernel_path(cfg.kernel.c_str(), &ro.policy.kernel))
     throw std::runtime_error("node: unknown kernel '" + cfg.kernel + "'");
-  std::string err;
-  runner = sdk::PolicyRunner::load(path, ro, &err);
-  if (!runner) throw std::runtime_error(err);
+  if (const auto s = sdk::PolicyRunner::load(path, ro, &runner); !s.ok())
+    throw std::runtime_error(s.message);
   mc = runner->config();
   if (static_cast<int>(cfg.cameras.size()) != mc.n_views)
     throw std::runtime_error("node: the config names " + std::to_string(cfg.cameras.size()) +

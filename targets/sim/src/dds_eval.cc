@@ -58,9 +58,9 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
       throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range");
   int image_size = d.image_size;
   if (!o.model.empty()) {  // only to render at the model's resolution and fail early
-    std::string err;
-    auto probe = sdk::PolicyRunner::load(o.model, sdk::RunnerOptions{}, &err);
-    if (!probe) throw std::runtime_error(err);
+    std::unique_ptr<sdk::PolicyRunner> probe;
+    if (const auto s = sdk::PolicyRunner::load(o.model, sdk::RunnerOptions{}, &probe); !s.ok())
+      throw std::runtime_error(s.message);
     const auto& c = probe->config();
     if (c.action_dim != 7 || c.proprio_dim != 9 || c.n_views != 2)
       throw std::runtime_error(o.model + ": not a policy for the simulated robot");

@@ -165,9 +165,9 @@ EvalResult evaluate(const EvalOptions& o) {
   if (!runtime::parse_kernel_path(o.kernel.c_str(), &ro.policy.kernel))
     throw std::runtime_error("eval: unknown kernel '" + o.kernel + "'");
   {  // fail early, in this process, for a bad model
-    std::string err;
-    auto probe = sdk::PolicyRunner::load(o.model, ro, &err);
-    if (!probe) throw std::runtime_error(err);
+    std::unique_ptr<sdk::PolicyRunner> probe;
+    if (const auto s = sdk::PolicyRunner::load(o.model, ro, &probe); !s.ok())
+      throw std::runtime_error(s.message);
     check_model(probe->config(), o.model);
   }
   std::vector<Job> jobs;
@@ -194,9 +194,9 @@ EvalResult evaluate(const EvalOptions& o) {
       ::close(fds[0]);
       int rc = 0;
       try {
-        std::string err;
-        auto runner = sdk::PolicyRunner::load(o.model, ro, &err);
-        if (!runner) throw std::runtime_error(err);
+        std::unique_ptr<sdk::PolicyRunner> runner;
+        if (const auto s = sdk::PolicyRunner::load(o.model, ro, &runner); !s.ok())
+          throw std::runtime_error(s.message);
         int env_task = -1;
         std::unique_ptr<SimEnv> env;
         for (size_t j = w; j < jobs.size(); j += workers) {

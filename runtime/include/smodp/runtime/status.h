@@ -16,6 +16,7 @@ enum class ErrorCode : int {
   kBadObservation = 6,  // wrong image size or count, NaN/Inf proprio
   kUnknownTask = 7,
   kInternal = 8,
+  kIo = 9,  // a file cannot be opened, read or mapped
 };
 
 const char* to_string(ErrorCode c);

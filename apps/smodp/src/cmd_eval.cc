@@ -1,0 +1,80 @@
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <fstream>
+
+#if SMODP_HAVE_SIM
+#include "smodp/sim/eval.h"
+#endif
+
+namespace smodp::cli {
+
+#if SMODP_HAVE_SIM && SMODP_HAVE_DDS
+int run_eval_via_dds(int argc, char** argv);  // cmd_node.cc
+#endif
+
+int run_eval(int argc, char** argv) {
+#if SMODP_HAVE_SIM && SMODP_HAVE_DDS
+  for (int i = 1; i < argc; ++i)
+    if (std::string(argv[i]) == "--via-dds") return run_eval_via_dds(argc, argv);
+#endif
+#if SMODP_HAVE_SIM
+  CLI::App app{
+      "Closed-loop evaluation: runs the policy on the simulated robot from the suite's "
+      "fixed initial states (receding horizon, parallel episodes) and reports the "
+      "success rate per task and overall.",
+      "smodp eval"};
+  sim::EvalOptions o;
+  std::string json_out;
+  bool quiet = false;
+  app.add_option("--model,-m", o.model, ".smodp model file")->required()->check(CLI::ExistingFile);
+  app.add_option("--suite", o.suite, "multi, long or ood")->capture_default_str();
+  app.add_option("--episodes", o.episodes, "episodes per task (initial states 0..N-1, N <= 50)")
+      ->capture_default_str();
+  app.add_flag("--training-states", o.training_states,
+               "run from the states sim collect records demonstrations from (50, 51, ...) "
+               "instead of the evaluation states: tells memorisation from generalisation");
+  app.add_option("--tasks", o.tasks, "task indices (default: all)");
+  app.add_option("--workers", o.workers, "parallel episode processes (0: one per core)")
+      ->capture_default_str();
+  app.add_flag("--fp32", o.fp32, "require a float32 (--quantize none) model");
+  app.add_option("--kernel", o.kernel, "auto, scalar, avx2, vnni or neon")->capture_default_str();
+  app.add_option("--seed", o.seed, "seed of the chunks' initial noise")->capture_default_str();
+  app.add_option("--n-exec", o.n_exec, "actions executed per chunk (0: the model's)");
+  app.add_option("--json", json_out, "write the results as JSON (success_rate first)");
+  app.add_option("--contact-sheet", o.contact_sheet,
+                 "PNG of a few episodes' frames with the predicted skill");
+  app.add_option("--sheet-episodes", o.sheet_episodes, "episodes on the contact sheet")
+      ->capture_default_str();
+  app.add_flag("--quiet", quiet, "no progress line");
+#if SMODP_HAVE_DDS
+  bool via_dds = false;  // handled above; declared so that --help lists it
+  app.add_flag("--via-dds", via_dds,
+               "simulate the robot here and let a `smodp node` plan over DDS (its own options: "
+               "smodp eval --via-dds --help)");
+#endif
+  CLI11_PARSE(app, argc, argv);
+  o.progress = !quiet;
+  try {
+    const auto r = sim::evaluate(o);
+    for (const auto& t : r.tasks)
+      std::printf("  %-58s %2d/%-2d\n", t.instruction.c_str(), t.successes, t.episodes);
+    std::printf("success rate %.3f (%d/%d episodes), %.1f s, policy %.2f ms per chunk (median)\n",
+                r.success_rate, r.successes, r.episodes, r.seconds, r.act_ms_median);
+    if (!json_out.empty()) {
+      std::ofstream f(json_out);
+      f << r.to_json() << "\n";
+      if (!f) throw std::runtime_error("cannot write " + json_out);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "smodp eval: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+#else
+  std::fprintf(stderr,
+               "smodp eval: this build has no simulator (configure with -DSMODP_BUILD_SIM=ON)\n");
+  return 2;
+#endif
+}
+
+}  // namespace smodp::cli

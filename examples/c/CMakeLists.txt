@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.22)
+project(smodp_example_c LANGUAGES C)
+find_package(smodp 0.2 REQUIRED)
+add_executable(smodp_example_c main.c)
+target_link_libraries(smodp_example_c PRIVATE smodp::c)
+set_target_properties(smodp_example_c PROPERTIES C_STANDARD 11)

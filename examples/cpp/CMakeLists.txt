@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.22)
+project(smodp_example_cpp LANGUAGES CXX)
+set(CMAKE_CXX_STANDARD 17)
+find_package(smodp 0.2 REQUIRED)
+add_executable(smodp_example_cpp main.cc)
+target_link_libraries(smodp_example_cpp PRIVATE smodp::sdk)
