@@ -52,9 +52,15 @@ if(TARGET smodp_dds)
   install(DIRECTORY sdk/src/dds/include/smodp/dds DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp
           COMPONENT dev)
   get_target_property(SMODP_DDS_MSG_DIR smodp_dds_types INTERFACE_INCLUDE_DIRECTORIES)
+  # idlc writes the paths it was run with into each header's comment; they are cut on install.
   foreach(m builtin_interfaces std_msgs sensor_msgs trajectory_msgs diagnostic_msgs smodp_msgs)
-    install(FILES ${SMODP_DDS_MSG_DIR}/${m}.h
-            DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp/dds/msgs COMPONENT dev)
+    install(CODE "
+      file(READ \"${SMODP_DDS_MSG_DIR}/${m}.h\" text)
+      string(REGEX REPLACE \"(File name|Source): [^\\n]*/\" \"\\\\1: \" text \"\${text}\")
+      file(WRITE \"${CMAKE_BINARY_DIR}/package/msgs/${m}.h\" \"\${text}\")
+      file(INSTALL \"${CMAKE_BINARY_DIR}/package/msgs/${m}.h\"
+           DESTINATION \"\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_INCLUDEDIR}/smodp/dds/msgs\")"
+      COMPONENT dev)
   endforeach()
 endif()
 

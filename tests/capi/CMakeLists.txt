@@ -17,3 +17,13 @@ if(TARGET smodp_c AND TARGET smodp)
   add_test(NAME smodp_capi_test COMMAND smodp_capi_test ${CAPI_DIR}/tiny.smodp pick)
   set_tests_properties(smodp_capi_test PROPERTIES FIXTURES_REQUIRED capi_model TIMEOUT 120)
 endif()
+# Without the tool (runtime-only and cross builds) the same test runs on the shipped model.
+if(TARGET smodp_c AND NOT TARGET smodp)
+  add_executable(smodp_capi_test capi_test.c)
+  target_link_libraries(smodp_capi_test PRIVATE smodp_c m)
+  set_target_properties(smodp_capi_test PROPERTIES LINKER_LANGUAGE CXX C_STANDARD 11)
+  add_test(NAME smodp_capi_test
+           COMMAND smodp_capi_test ${SMODP_SOURCE_DIR}/targets/sim/policies/edge_multi.smodp
+                   blue_can_on_pink_plate_demo)
+  set_tests_properties(smodp_capi_test PROPERTIES TIMEOUT 300)
+endif()

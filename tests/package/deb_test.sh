@@ -44,14 +44,32 @@ else
     -DCMAKE_PREFIX_PATH="$usr" > "$work/example.log"
   cmake --build "$work/example" >> "$work/example.log"
   LD_LIBRARY_PATH=$lib "$work/example/smodp_example_c" "$model" | head -3
-  # The packaged tool on a CPU without AVX, AVX2 or AVX-512: it must not use an instruction
-  # the building machine has and the robot may not (the runtime then runs its scalar path).
+  # The packaged tool must run on any x86-64: AVX/AVX-512 code (ymm/zmm registers) may only
+  # be in the runtime's kernels, which run only where the CPU reports the feature. qemu's
+  # emulation executes instructions a -cpu model lacks, so this is read off the machine code.
   tool=$usr/bin/smodp
   [ -x "$tool" ] || { echo "FAIL: smodp-tools has no smodp" >&2; exit 1; }
+  wide=$(objdump -d --no-show-raw-insn -C "$tool" |
+    awk '/^[0-9a-f]+ <.*>:$/ {fn=$0; next} /%[yz]mm/ {print fn}' | sort -u |
+    grep -v '<[^(]*smodp::runtime::' || true)
+  if [ -n "$wide" ]; then
+    echo "FAIL: AVX code outside the runtime's dispatched kernels (built with -march=native?):" >&2
+    echo "$wide" | head -5 >&2
+    exit 1
+  fi
+  # Under a CPU model without AVX the runtime's dispatch picks its scalar path (CPUID says so)
+  # and the tool's chunk equals the native scalar one.
   qemu-x86_64-static -cpu Nehalem "$tool" verify "$model"
   qemu-x86_64-static -cpu Nehalem "$tool" act --model "$model" --random --seed 1 > "$work/act_baseline.json"
   "$tool" act --model "$model" --random --seed 1 --kernel scalar > "$work/act_native.json"
   diff -q "$work/act_baseline.json" "$work/act_native.json"
+  # Training steps too: the trainer's matrix products are where a -march=native build would
+  # use AVX-512 (SMODP_TRAINER_NATIVE).
+  "$tool" sim collect --suite multi --tasks 0 --demos 1 --image-size 64 --out "$work/data" 2>/dev/null
+  qemu-x86_64-static -cpu Nehalem "$tool" train --config tiny --data "$work/data" \
+    --annotations "$work/data/annotations.json" --steps 2 --batch 2 --threads 1 --quiet \
+    --out "$work/train" > "$work/train.log" 2>&1 || { cat "$work/train.log"; exit 1; }
+  [ -s "$work/train/model.safetensors" ] || { echo "FAIL: no model from the baseline run" >&2; exit 1; }
   [ -f "$usr/lib/systemd/system/smodp-node.service" ] || { echo "FAIL: no service unit" >&2; exit 1; }
 fi
 echo "deb_test: $arch packages install, link and run"

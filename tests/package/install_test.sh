@@ -38,8 +38,8 @@ head -2 "$work/cpp.out"
 diff <(tail -n +2 "$work/c.out") <(tail -n +2 "$work/cpp.out")
 
 # pkg-config, the way a Makefile-based controller links the C API.
-PKG_CONFIG_PATH=$libdir/pkgconfig make -s -C "$root/examples/c" -f Makefile \
-  smodp_example_c CC=cc OUT="$work" > /dev/null
-mv "$root/examples/c/smodp_example_c" "$work/pkgconfig_example"
-LD_LIBRARY_PATH=$libdir "$work/pkgconfig_example" "$model" | diff - "$work/c.out"
+mkdir -p "$work/pkgconfig"
+PKG_CONFIG_PATH=$libdir/pkgconfig make -s -C "$work/pkgconfig" -f "$root/examples/c/Makefile" \
+  SRC="$root/examples/c/main.c" > /dev/null
+LD_LIBRARY_PATH=$libdir "$work/pkgconfig/smodp_example_c" "$model" | diff - "$work/c.out"
 echo "install_test: examples built against the installed SDK agree"
