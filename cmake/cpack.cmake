@@ -14,6 +14,7 @@ set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
     "Mixture-of-experts diffusion policies on a robot's onboard CPU")
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEB_COMPONENT_INSTALL ON)
+set(CPACK_STRIP_FILES ON)  # a robot needs no symbols; debug builds are for development trees
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 
