@@ -4,3 +4,12 @@ if(NOT SMODP_RUNTIME_ONLY AND TARGET smodp)
   add_dependencies(cli_act_bench_test smodp)
   target_compile_definitions(cli_act_bench_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
 endif()
+# Every option the docs give a command is in that command's --help.
+if(TARGET smodp)
+  find_package(Python3 COMPONENTS Interpreter)
+  if(Python3_FOUND)
+    add_test(NAME cli_docs_options
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs_options_test.py
+                     $<TARGET_FILE:smodp> ${SMODP_SOURCE_DIR})
+  endif()
+endif()
