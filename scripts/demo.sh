@@ -9,4 +9,4 @@ bash scripts/setup.sh
 cmake -S . -B build/release -G Ninja -DCMAKE_BUILD_TYPE=Release -DSMODP_BUILD_TESTS=OFF \
   -DSMODP_BUILD_BENCH=OFF
 cmake --build build/release -j"$(nproc)" --target smodp
-exec build/release/sdk/smodp demo --out out/demo "$@"
+exec build/release/apps/smodp/smodp demo --out out/demo "$@"

@@ -8,7 +8,7 @@ chunk against a policy that always outputs zero, and, where the demonstration mo
 (|a| > 0.5), how often the prediction moves the same way. Several seeds per observation show
 whether the policy is sure of a direction or samples one at random.
 
-    scripts/open_loop.py --smodp build/release/sdk/smodp --model policy.smodp \
+    scripts/open_loop.py --smodp build/release/apps/smodp/smodp --model policy.smodp \
         --data out/demo/data --every 5 --seeds 3
 """
 import argparse

@@ -11,7 +11,7 @@
 #              OUT (out/results), DATA (a multi dataset to reuse; collected if absent).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-SMODP=${1:-build/release/sdk/smodp}
+SMODP=${1:-build/release/apps/smodp/smodp}
 CONFIG=${CONFIG:-tiny}
 STEPS=${STEPS:-6000}
 OOD_STEPS=${OOD_STEPS:-1500}
