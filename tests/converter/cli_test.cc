@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -10,8 +11,10 @@
 #include "common/command.h"
 #include "smodp/converter/convert.h"
 #include "smodp/converter/describe.h"
+#include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
 #include "smodp/models/tensors.h"
+#include "smodp/runtime/model_file.h"
 
 #ifdef SMODP_CLI
 namespace smodp {
@@ -169,6 +172,60 @@ TEST_F(Cli, ConvertStoresTheActionsExecutedPerChunk) {
         << b.out;
     EXPECT_FALSE(std::ifstream(out).good());
   }
+}
+
+// A .smodp written back as a checkpoint: float32 tensors bit for bit, int8 tensors as
+// scale * q, and converting that checkpoint again reproduces the model (same int8 values, the
+// same scales to within rounding of scale * 127 / 127), with its task and skill tables.
+TEST_F(Cli, ModelBackToCheckpointAndAgain) {
+  const std::string tables = " --tasks " + dir_ + "/tasks.json --skills " + dir_ + "/skills.json";
+  ASSERT_EQ(
+      run("convert " + dir_ + "/tiny.safetensors -o " + dir_ + "/rt_fp32.smodp -q none" + tables)
+          .status,
+      0);
+  const auto b = run("convert " + dir_ + "/rt_fp32.smodp -o " + dir_ + "/rt_fp32.safetensors");
+  ASSERT_EQ(b.status, 0) << b.out;
+  const auto original = models::read_checkpoint(dir_ + "/tiny.safetensors");
+  const auto back = models::read_checkpoint(dir_ + "/rt_fp32.safetensors");
+  ASSERT_EQ(back.tensors.size(), original.tensors.size());
+  for (const auto& [name, values] : original.tensors) EXPECT_EQ(back.at(name), values) << name;
+  const auto tasks = converter::load_tasks_file(dir_ + "/rt_fp32.tasks.json",
+                                                models::load_config("tiny").text_dim);
+  ASSERT_EQ(tasks.size(), 2u);
+  EXPECT_EQ(tasks[1].instruction, "open the top drawer");
+
+  // int8 experts: back to a checkpoint, then to int8 again.
+  const std::string q8 = dir_ + "/rt_int8.smodp", again = dir_ + "/rt_again.smodp";
+  ASSERT_EQ(run("convert " + dir_ + "/tiny.safetensors -o " + q8 + tables).status, 0);
+  ASSERT_EQ(run("convert " + q8 + " -o " + dir_ + "/rt_int8.safetensors").status, 0);
+  const auto c = run("convert " + dir_ + "/rt_int8.safetensors -o " + again + " --tasks " + dir_ +
+                     "/rt_int8.tasks.json --skills " + dir_ + "/rt_int8.skills.json");
+  ASSERT_EQ(c.status, 0) << c.out;
+  runtime::ModelFile a, z;
+  ASSERT_TRUE(runtime::ModelFile::open(q8.c_str(), &a).ok());
+  ASSERT_TRUE(runtime::ModelFile::open(again.c_str(), &z).ok());
+  ASSERT_EQ(a.view().tensor_count(), z.view().tensor_count());
+  int int8 = 0;
+  for (int i = 0; i < a.view().tensor_count(); ++i) {
+    const auto x = a.view().tensor(i), y = z.view().tensor(i);
+    ASSERT_EQ(x.type, y.type) << x.name;
+    ASSERT_EQ(x.data_bytes, y.data_bytes) << x.name;
+    EXPECT_EQ(std::memcmp(x.data, y.data, x.data_bytes), 0) << x.name;
+    if (x.type != runtime::TensorType::kI8) continue;
+    ++int8;
+    for (int64_t o = 0; o < x.shape[0]; ++o)
+      EXPECT_NEAR(y.scales[o], x.scales[o], 2e-7f * x.scales[o]) << x.name << " channel " << o;
+  }
+  EXPECT_EQ(int8, 16);
+  ASSERT_EQ(a.view().task_count(), z.view().task_count());
+  ASSERT_EQ(a.view().skill_count(), z.view().skill_count());
+  for (int i = 0; i < a.view().skill_count(); ++i)
+    EXPECT_STREQ(a.view().skill(i).label, z.view().skill(i).label);
+
+  // Options that only make sense for a checkpoint input are refused, not ignored.
+  const auto bad = run("convert " + q8 + " -o " + dir_ + "/x.safetensors --n-exec 2");
+  EXPECT_EQ(bad.status, 1);
+  EXPECT_NE(bad.out.find("checkpoint inputs only"), std::string::npos) << bad.out;
 }
 
 }  // namespace

@@ -1,29 +1,73 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <fstream>
 #include <stdexcept>
 #include <string>
 
 #include "smodp/converter/convert.h"
+#include "smodp/converter/to_checkpoint.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
 #include "smodp/models/safetensors.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/model.h"
+#include "smodp/runtime/model_file.h"
 
 namespace smodp::cli {
+
+namespace {
+
+// True if `path` holds a .smodp model (its FlatBuffer identifier), false for anything else.
+bool is_model_file(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  char head[8] = {};
+  return f.read(head, sizeof head) && std::string(head + 4, 4) == "SMDP";
+}
+
+// .smodp -> checkpoint (+ its task and skill tables as <out>.tasks.json / <out>.skills.json).
+int model_to_checkpoint(const std::string& input, const std::string& out) {
+  runtime::ModelFile model;
+  if (const runtime::Status s = runtime::ModelFile::open(input.c_str(), &model); !s.ok())
+    throw std::runtime_error(s.message);
+  const auto ck = converter::checkpoint_from_model(model.view());
+  models::write_checkpoint(ck, out);
+  std::string stem = out;
+  if (stem.size() > 12 && stem.compare(stem.size() - 12, 12, ".safetensors") == 0)
+    stem.resize(stem.size() - 12);
+  const std::string tasks = ck.metadata.at("smodp.tasks"), skills = ck.metadata.at("smodp.skills");
+  models::write_file_atomic(stem + ".tasks.json", tasks.data(), tasks.size());
+  models::write_file_atomic(stem + ".skills.json", skills.data(), skills.size());
+  int int8 = 0;
+  for (int i = 0; i < model.view().tensor_count(); ++i)
+    int8 += model.view().tensor(i).type == runtime::TensorType::kI8;
+  std::printf(
+      "convert: wrote %s: config %s, %lld parameters as float32 (%d int8 tensors dequantised), "
+      "n_exec %d; task and skill tables in %s.tasks.json, %s.skills.json\n",
+      out.c_str(), ck.config.name, static_cast<long long>(models::parameter_count(ck.config)), int8,
+      ck.config.n_exec, stem.c_str(), stem.c_str());
+  return 0;
+}
+
+}  // namespace
 
 int run_convert(int argc, char** argv) {
   CLI::App app{
       "Convert a checkpoint (safetensors) into a .smodp model file: int8 weights, "
       "64-byte aligned tensors, the runtime's memory plan, task and skill tables, "
-      "checksums and provenance. The result is verified by loading it.",
+      "checksums and provenance. The result is verified by loading it. Given a .smodp "
+      "file instead, writes it back as a float32 checkpoint (int8 weights dequantised, "
+      "exactly as the runtime uses them) with its task and skill tables, to train on from "
+      "a deployed model.",
       "smodp convert"};
   std::string input, config, out, quantize = "experts", tasks_path, skills_path, created;
-  app.add_option("checkpoint", input, "input checkpoint (.safetensors)")->required();
+  app.add_option("checkpoint", input, "input checkpoint (.safetensors), or a .smodp model")
+      ->required();
   app.add_option("--config,-c", config,
                  "config name or JSON; must match the config stored in the checkpoint");
-  app.add_option("-o,--out", out, "output model file (.smodp)")->required();
+  app.add_option("-o,--out", out,
+                 "output model file (.smodp); a .safetensors checkpoint for a .smodp input")
+      ->required();
   app.add_option("--quantize,-q", quantize, "int8 weights: experts (default), all linear, none")
       ->check(CLI::IsMember({"none", "experts", "all"}))
       ->capture_default_str();
@@ -39,6 +83,14 @@ int run_convert(int argc, char** argv) {
                  "provenance timestamp to record instead of now (reproducible files)");
   CLI11_PARSE(app, argc, argv);
   try {
+    if (is_model_file(input)) {
+      if (!config.empty() || !tasks_path.empty() || !skills_path.empty() || n_exec != 0 ||
+          quantize != "experts")
+        throw std::runtime_error(
+            "a .smodp input is written back as a checkpoint; --config, --quantize, --tasks, "
+            "--skills and --n-exec apply to checkpoint inputs only");
+      return model_to_checkpoint(input, out);
+    }
     const auto t0 = std::chrono::steady_clock::now();
     converter::ConvertOptions opts;
     converter::parse_quantize(quantize, &opts.quantize);
