@@ -46,10 +46,13 @@ else
   LD_LIBRARY_PATH=$lib "$work/example/smodp_example_c" "$model" | head -3
   # The packaged tool must run on any x86-64: AVX/AVX-512 code (ymm/zmm registers) may only
   # be in the runtime's kernels, which run only where the CPU reports the feature. qemu's
-  # emulation executes instructions a -cpu model lacks, so this is read off the machine code.
+  # emulation executes instructions a -cpu model lacks, so this is read off the machine code:
+  # of the build tree's tool, which is the packaged one before stripping (the package has no
+  # symbols to attribute code to functions).
   tool=$usr/bin/smodp
   [ -x "$tool" ] || { echo "FAIL: smodp-tools has no smodp" >&2; exit 1; }
-  wide=$(objdump -d --no-show-raw-insn -C "$tool" |
+  unstripped=$build/apps/smodp/smodp
+  wide=$(objdump -d --no-show-raw-insn -C "$unstripped" |
     awk '/^[0-9a-f]+ <.*>:$/ {fn=$0; next} /%[yz]mm/ {print fn}' | sort -u |
     grep -v '<[^(]*smodp::runtime::' || true)
   if [ -n "$wide" ]; then
