@@ -101,6 +101,9 @@ if(TARGET smodp)
           DESTINATION lib/systemd/system COMPONENT tools)
   install(FILES sdk/config/systemd/smodp-node.default
           DESTINATION ${CMAKE_INSTALL_DATADIR}/smodp/config COMPONENT tools)
+  # The shipped policy, so that `smodp demo` and the node's quick start work from a package.
+  install(FILES targets/sim/policies/edge_multi.smodp targets/sim/policies/README.md
+          DESTINATION ${CMAKE_INSTALL_DATADIR}/smodp/policies COMPONENT tools)
   install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT tools)
   install(FILES README.md BENCHMARKS.md DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT tools)
 endif()

@@ -5,6 +5,7 @@
 
 #include "smodp/fb/smodp_model_generated.h"
 #include "smodp/models/config_json.h"
+#include "smodp/models/crc32c.h"
 #include "smodp/models/tensors.h"
 
 namespace smodp::converter {
@@ -78,7 +79,10 @@ json describe_model(const runtime::ModelView& m, const DescribeOptions& opts) {
                 {"shape", std::vector<int64_t>(s.shape, s.shape + s.rank)},
                 {"role", models::to_string(s.role)},
                 {"module", models::to_string(s.module)},
-                {"bytes", t.data_bytes + (t.scales ? 4 * t.shape[0] : 0)}};
+                {"bytes", t.data_bytes + (t.scales ? 4 * t.shape[0] : 0)},
+                // Tells which tensors two model files share, e.g. frozen experts after a
+                // transfer: the same values give the same CRC.
+                {"data_crc32c", models::crc32c(0, t.data, t.data_bytes)}};
       if (t.type == runtime::TensorType::kI8) {
         e["row_stride"] = t.row_stride;
         e["max_abs_error"] = t.max_abs_error;

@@ -1,8 +1,9 @@
-# End to end on the simulated robot: demonstrations -> training -> int8 conversion ->
-# closed-loop episodes, at a size that only checks that everything connects.
+# End to end on the simulated robot, both demos at a size that only checks that everything
+# connects: the shipped model -> transfer with frozen experts -> profile; and demonstrations ->
+# training -> int8 conversion -> closed-loop episodes.
 if(TARGET smodp AND SMODP_BUILD_SIM AND SMODP_BUILD_TRAINER)
   add_test(NAME e2e_demo_quick
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/demo_quick.sh $<TARGET_FILE:smodp>
-                   ${CMAKE_CURRENT_BINARY_DIR}/demo_quick)
+                   ${CMAKE_CURRENT_BINARY_DIR}/demo_quick ${SMODP_SOURCE_DIR})
   set_tests_properties(e2e_demo_quick PROPERTIES TIMEOUT 900)
 endif()

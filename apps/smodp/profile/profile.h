@@ -96,6 +96,11 @@ bool draw_skill_heatmap(const nlohmann::ordered_json& report, const std::string&
 bool draw_skill_timeline(const Session& s, const std::string& path);
 bool draw_expert_latency(const nlohmann::ordered_json& report, const std::string& path);
 
+// Writes DIR/profile.json, DIR/trace.json (Chrome trace) and the pictures; returns the report
+// and, in `pictures`, the names of the PNGs drawn. Throws if no chunk was profiled.
+nlohmann::ordered_json write_report_files(Session& s, const std::string& dir,
+                                          std::vector<std::string>* pictures);
+
 // Pearson correlation of two equally long series; 0 when either is constant or n < 2.
 double pearson(const std::vector<double>& a, const std::vector<double>& b);
 

@@ -66,20 +66,13 @@ int run_profile(int argc, char** argv) {
       profile::run_sim(s, suite, episodes, limit, seed);
     else
       for (int i = 0; i < limit; ++i) s.act_random(i);
-    if (s.records().empty()) throw std::runtime_error("no chunk was run");
-    const auto hw = s.arena_high_water();
-    const auto report = profile::build_report(s, hw);
-    std::filesystem::create_directories(out);
-    std::ofstream(out + "/profile.json") << report.dump(2) << "\n";
-    std::ofstream(out + "/trace.json")
-        << profile::chrome_trace(s.profiler(), s.config().name).dump() << "\n";
-    const bool heat = profile::draw_skill_heatmap(report, out + "/expert_activation_by_skill.png");
-    const bool tl = profile::draw_skill_timeline(s, out + "/skill_timeline.png");
-    const bool lat = profile::draw_expert_latency(report, out + "/expert_latency.png");
+    std::vector<std::string> pictures;
+    const auto report = profile::write_report_files(s, out, &pictures);
     if (!quiet) std::printf("%s", profile::report_text(report).c_str());
-    std::printf("\nwrote %s/profile.json, %s/trace.json%s%s%s\n", out.c_str(), out.c_str(),
-                heat ? ", expert_activation_by_skill.png" : "", tl ? ", skill_timeline.png" : "",
-                lat ? ", expert_latency.png" : "");
+    std::string drawn;
+    for (const auto& p : pictures) drawn += ", " + p;
+    std::printf("\nwrote %s/profile.json, %s/trace.json%s\n", out.c_str(), out.c_str(),
+                drawn.c_str());
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "smodp profile: error: %s\n", e.what());
