@@ -30,9 +30,9 @@ crcs() {
 }
 crcs targets/sim/policies/edge_multi.smodp > "$out.shipped.crc"
 crcs "$out/transfer/transfer_int8.smodp" > "$out.transfer.crc"
-diff <(grep '^expert ' "$out.shipped.crc") <(grep '^expert ' "$out.transfer.crc") ||
+diff <(grep '^experts ' "$out.shipped.crc") <(grep '^experts ' "$out.transfer.crc") ||
   { echo "the transfer changed expert weights"; exit 1; }
-[ "$(grep -c '^expert ' "$out.shipped.crc")" -gt 0 ] || { echo "no expert tensors listed"; exit 1; }
+[ "$(grep -c '^experts ' "$out.shipped.crc")" -gt 0 ] || { echo "no expert tensors listed"; exit 1; }
 ! diff -q "$out.shipped.crc" "$out.transfer.crc" > /dev/null || { echo "the transfer changed nothing"; exit 1; }
 # A second run reuses the collected data and the trained model, and says so.
 "$smodp" demo --quick --out "$out" > "$out.stdout2" 2> /dev/null

@@ -137,5 +137,23 @@ TEST(Ema, WarmsUpAndAverages) {
   EXPECT_NEAR(e.weights()["w"][0], 0.99 * w1, 1e-6);
 }
 
+// A frozen tensor (not in the averaged list) leaves training bit for bit as it went in: the
+// average d * w + (1 - d) * w of an unchanged w drifts by rounding, which showed as changed
+// expert biases after a --freeze experts transfer.
+TEST(Ema, FrozenTensorsStayBitIdentical) {
+  TensorMap p = {{"trained", {0.1f, -0.3f}}, {"frozen", {0.1f, 0.7f, -1.3f}}};
+  Ema all(p, 0.999), some(p, 0.999, {"trained"});
+  for (int64_t k = 1; k <= 200; ++k) {
+    p["trained"][0] += 0.01f;
+    all.update(p, k);
+    some.update(p, k);
+  }
+  EXPECT_EQ(some.weights()["frozen"], p["frozen"]);
+  EXPECT_NE(some.weights()["trained"], p["trained"]);  // still averaged
+  EXPECT_EQ(some.weights()["trained"], all.weights()["trained"]);
+  // Without the list every tensor is averaged, the old behaviour this guards against.
+  EXPECT_NE(all.weights()["frozen"], p["frozen"]);
+}
+
 }  // namespace
 }  // namespace smodp::trainer

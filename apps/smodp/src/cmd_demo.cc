@@ -24,8 +24,7 @@ int run_demo(int argc, char** argv) {
   uint64_t seed = 0;
   std::string out = "out/demo";
   app.add_option("--out", out, "output directory")->capture_default_str();
-  app.add_option("--episodes", episodes,
-                 "evaluation episodes per task (default: 2 on multi; 5 with --from-scratch)");
+  app.add_option("--episodes", episodes, "evaluation episodes per multi task (default 5)");
   app.add_option("--batch", batch, "training batch")->capture_default_str();
   app.add_option("--seed", seed, "seed")->capture_default_str();
   app.add_flag("--quick", quick, "a minute-long run that checks every stage connects");

@@ -36,11 +36,11 @@ struct ScratchOptions {
 struct ShippedOptions {
   std::string out = "out/demo";
   std::string model;       // empty: the shipped edge_multi.smodp (found by find_shipped_model)
-  int episodes = 2;        // per multi task, int8 and float32
+  int episodes = 5;        // per multi task, int8 and float32
   int transfer_demos = 5;  // per ood task
   int64_t transfer_steps = 1000;
-  double transfer_minutes = 12.0;  // time limit of the transfer training
-  int transfer_episodes = 5;       // per ood task, zero-shot and transferred
+  double transfer_minutes = 20.0;  // time limit of the transfer training (a safety net)
+  int transfer_episodes = 10;      // per ood task, zero-shot and transferred
   int profile_episodes = 1;        // per multi task, under the profiler
   int batch = 32;
   uint64_t seed = 0;

@@ -30,12 +30,17 @@ void Stages::finish() {
   current_.clear();
 }
 
+std::string Stages::current() const {
+  return current_.empty() ? ""
+                          : "[" + std::to_string(i_) + "/" + std::to_string(n_) + "] " + current_;
+}
+
 double Stages::minutes() const {
   return std::chrono::duration<double>(Clock::now() - t0_).count() / 60.0;
 }
 
-void convert_to(const models::Checkpoint& ck, const std::string& source_name,
-                converter::Quantize q, const std::vector<converter::TaskEntry>& tasks,
+void convert_to(const models::Checkpoint& ck, const std::string& source_name, converter::Quantize q,
+                const std::vector<converter::TaskEntry>& tasks,
                 const std::vector<converter::SkillEntry>& skills, const std::string& out) {
   converter::ConvertOptions co;
   co.quantize = q;
@@ -83,11 +88,12 @@ void print_expert_profile(const nlohmann::ordered_json& r) {
                 x["activation"]["action"].get<double>(), x["time_us"]["mean"].get<double>(),
                 x["time_us"]["p99"].get<double>(), 100 * x["chunk_share"].get<double>());
   const auto& rt = r["routing"];
-  std::printf("  chunk %.2f ms median; routing grouped by %s over %zu skills, predicted-skill "
-              "accuracy %.1f %%, label vs expert-usage similarity Pearson %.3f\n",
-              r["chunk_ms"]["p50"].get<double>(), rt["grouped_by"].get<std::string>().c_str(),
-              rt["skills"].size(), 100 * rt["skill_accuracy"].get<double>(),
-              rt["similarity"]["pearson"].get<double>());
+  std::printf(
+      "  chunk %.2f ms median; routing grouped by %s over %zu skills, predicted-skill "
+      "accuracy %.1f %%, label vs expert-usage similarity Pearson %.3f\n",
+      r["chunk_ms"]["p50"].get<double>(), rt["grouped_by"].get<std::string>().c_str(),
+      rt["skills"].size(), 100 * rt["skill_accuracy"].get<double>(),
+      rt["similarity"]["pearson"].get<double>());
 }
 
 bool done(const std::string& dir, const std::string& stamp) {

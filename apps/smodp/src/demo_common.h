@@ -4,10 +4,9 @@
 
 #include <chrono>
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "smodp/converter/convert.h"
 #include "smodp/models/checkpoint.h"
@@ -24,6 +23,8 @@ class Stages {
   void begin(const std::string& what);
   void finish();  // ends the last stage
   double minutes() const;
+  // "[i/n] what" of the running stage ("" before the first), for error messages.
+  std::string current() const;
   const std::vector<std::pair<std::string, double>>& times() const { return times_; }
 
  private:
@@ -34,8 +35,8 @@ class Stages {
 };
 
 // Converts `ck` to out (quantize q), the tables given; prints one line.
-void convert_to(const models::Checkpoint& ck, const std::string& source_name,
-                converter::Quantize q, const std::vector<converter::TaskEntry>& tasks,
+void convert_to(const models::Checkpoint& ck, const std::string& source_name, converter::Quantize q,
+                const std::vector<converter::TaskEntry>& tasks,
                 const std::vector<converter::SkillEntry>& skills, const std::string& out);
 
 // Bytes of int8 weights and scales per (layer, expert) of a model file, as a table.

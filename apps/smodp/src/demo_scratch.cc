@@ -92,9 +92,7 @@ void expert_profile_table(const std::string& model, const std::string& data,
 }
 #endif
 
-}  // namespace
-
-int from_scratch(const ScratchOptions& o) {
+int from_scratch_stages(const ScratchOptions& o, Stages& stages) {
   namespace fs = std::filesystem;
   const int horizon = models::load_config(o.config).horizon;
   if (o.n_exec > horizon)
@@ -102,10 +100,8 @@ int from_scratch(const ScratchOptions& o) {
                              std::to_string(horizon) + ")");
   fs::create_directories(o.out);
   const std::string data = o.out + "/data", heldout = o.out + "/heldout", run = o.out + "/train";
-  Stages stages(6);
-  stages.begin(
-         "collecting scripted demonstrations (suite multi, " + std::to_string(o.demos) +
-             " per task, " + std::to_string(o.image_size) + " px)");
+  stages.begin("collecting scripted demonstrations (suite multi, " + std::to_string(o.demos) +
+               " per task, " + std::to_string(o.image_size) + " px)");
   sim::CollectOptions co;
   co.suite = "multi";
   co.demos_per_task = o.demos;
@@ -124,8 +120,8 @@ int from_scratch(const ScratchOptions& o) {
 
   char minutes_text[32];
   std::snprintf(minutes_text, sizeof(minutes_text), "%g", o.train_minutes);
-  stages.begin("training config " + o.config + " (at most " + std::to_string(o.steps) + " steps or " +
-             minutes_text + " minutes)");
+  stages.begin("training config " + o.config + " (at most " + std::to_string(o.steps) +
+               " steps or " + minutes_text + " minutes)");
   trainer::TrainOptions to;
   to.config = o.config;
   to.data = {data};
@@ -150,7 +146,7 @@ int from_scratch(const ScratchOptions& o) {
   convert_run(ck, ckpt, converter::Quantize::kExperts, run, int8);
 
   stages.begin("closed-loop evaluation, " + std::to_string(o.episodes) + " episodes per task, " +
-             std::to_string(o.n_exec) + " actions per chunk before replanning");
+               std::to_string(o.n_exec) + " actions per chunk before replanning");
   sim::EvalOptions eo;
   eo.suite = "multi";
   eo.episodes = o.episodes;
@@ -197,6 +193,18 @@ int from_scratch(const ScratchOptions& o) {
                       {"n_exec", o.n_exec}};
   std::ofstream(o.out + "/summary.json") << j.dump(2) << "\n";
   return 0;
+}
+
+}  // namespace
+
+int from_scratch(const ScratchOptions& o) {
+  Stages stages(6);
+  try {
+    return from_scratch_stages(o, stages);
+  } catch (const std::exception& e) {
+    const std::string where = stages.current();
+    throw std::runtime_error(where.empty() ? e.what() : "stage " + where + ": " + e.what());
+  }
 }
 
 }  // namespace smodp::cli::demo

@@ -3,6 +3,7 @@
 // (a few demonstrations per `ood` task, only the skill predictor and the routers trained, the
 // experts frozen) against the same model zero-shot, and the deployed model's per-expert
 // profile; one summary table beside the seed paper's figures.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -81,10 +82,11 @@ Base open_base(const std::string& model, const std::string& dir) {
   b.file_bytes = file.view().file_bytes();
   b.arena_bytes = file.view().arena_bytes();
   const auto& c = b.ck.config;
-  std::printf("  %s: config %s, %.2fM parameters, %d layers x %d experts (top-%d), %d tasks, "
-              "%zu skills, %d actions per chunk executed\n",
-              model.c_str(), c.name, models::parameter_count(c) / 1e6, c.n_layers, c.n_experts,
-              c.top_k, file.view().task_count(), b.skills.size(), c.n_exec);
+  std::printf(
+      "  %s: config %s, %.2fM parameters, %d layers x %d experts (top-%d), %d tasks, "
+      "%zu skills, %d actions per chunk executed\n",
+      model.c_str(), c.name, models::parameter_count(c) / 1e6, c.n_layers, c.n_experts, c.top_k,
+      file.view().task_count(), b.skills.size(), c.n_exec);
   fs::create_directories(dir);
   models::write_checkpoint(b.ck, dir + "/shipped.safetensors");
   models::save_config(c, dir + "/shipped_config.json");  // the trainer's --config
@@ -98,8 +100,7 @@ std::string collect_ood(const ShippedOptions& o, const std::vector<int>& tasks,
   const std::string stamp = "ood demos " + std::to_string(o.transfer_demos) + " tasks " +
                             std::to_string(tasks.size()) + " seed " + std::to_string(o.seed + 17);
   if (done(dir, stamp)) {
-    std::printf("  reusing %s (collected by an earlier run with the same options)\n",
-                dir.c_str());
+    std::printf("  reusing %s (collected by an earlier run with the same options)\n", dir.c_str());
     return dir;
   }
   sim::CollectOptions co;
@@ -130,9 +131,10 @@ Transfer train_transfer(const ShippedOptions& o, const std::string& base_dir,
                             std::to_string(o.transfer_demos) + " demos";
   Transfer t;
   if (done(run, stamp) && fs::exists(run + "/model.safetensors")) {
-    std::printf("  reusing %s/model.safetensors (trained by an earlier run with the same "
-                "options)\n",
-                run.c_str());
+    std::printf(
+        "  reusing %s/model.safetensors (trained by an earlier run with the same "
+        "options)\n",
+        run.c_str());
     t.reused = true;
     return t;
   }
@@ -155,11 +157,12 @@ Transfer train_transfer(const ShippedOptions& o, const std::string& base_dir,
   t.diffusion = r.last.diff;
   t.trainable = r.trainable_parameters;
   t.total = r.total_parameters;
-  std::printf("  %lld steps in %.0f s, %lld of %lld parameters trained (%.1f %%), diffusion "
-              "loss %.4f\n",
-              static_cast<long long>(t.steps), t.seconds, static_cast<long long>(t.trainable),
-              static_cast<long long>(t.total), 100.0 * t.trainable / std::max<int64_t>(1, t.total),
-              t.diffusion);
+  std::printf(
+      "  %lld steps in %.0f s, %lld of %lld parameters trained (%.1f %%), diffusion "
+      "loss %.4f\n",
+      static_cast<long long>(t.steps), t.seconds, static_cast<long long>(t.trainable),
+      static_cast<long long>(t.total), 100.0 * t.trainable / std::max<int64_t>(1, t.total),
+      t.diffusion);
   mark_done(run, stamp);
   return t;
 }
@@ -192,8 +195,9 @@ void print_summary(const ShippedOptions& o, const Base& b, const sim::EvalResult
     return std::string(s);
   };
   const double paper_tr = paper_transfer(o.transfer_demos);
-  std::printf("\n== summary (this simulator; the paper's figures are LIBERO, a different "
-              "benchmark, with a 400M-parameter policy)\n");
+  std::printf(
+      "\n== summary (this simulator; the paper's figures are LIBERO, a different "
+      "benchmark, with a 400M-parameter policy)\n");
   const std::string multi = "multi (" + std::to_string(m8.tasks.size()) + " tasks), shipped int8";
   const std::string ood = "ood (" + std::to_string(zero.tasks.size()) + " new tasks), zero-shot";
   std::printf("  %-48s %-22s %s\n", "", "this run", "paper");
@@ -201,16 +205,15 @@ void print_summary(const ShippedOptions& o, const Base& b, const sim::EvalResult
               ("LIBERO-90 " + pct(kPaperLibero90)).c_str());
   std::printf("  %-48s %-22s\n", "multi, the same weights in float32", rate(m32).c_str());
   std::printf("  %-48s %-22s\n", ood.c_str(), rate(zero).c_str());
-  const std::string label = "ood, transfer: " + std::to_string(o.transfer_demos) +
-                            " demos/task, experts frozen";
+  const std::string label =
+      "ood, transfer: " + std::to_string(o.transfer_demos) + " demos/task, experts frozen";
   std::printf("  %-48s %-22s %s\n", label.c_str(), rate(tr).c_str(),
               paper_tr > 0 ? ("LIBERO-10 " + pct(paper_tr)).c_str() : "");
   char gain[48];
   std::snprintf(gain, sizeof gain, "%+.1f points", 100 * (tr.success_rate - zero.success_rate));
   std::printf("  %-48s %-22s\n", "transfer gain over zero-shot", gain);
   char lat[64];
-  std::snprintf(lat, sizeof lat, "%.2f ms int8, %.2f ms fp32", m8.act_ms_median,
-                m32.act_ms_median);
+  std::snprintf(lat, sizeof lat, "%.2f ms int8, %.2f ms fp32", m8.act_ms_median, m32.act_ms_median);
   std::printf("  %-48s %s\n", "policy latency per chunk (median, closed loop)", lat);
   std::printf("  %-48s file %.2f MiB, arena %.2f MiB, process peak %.0f MiB\n", "memory",
               b.file_bytes / 1048576.0, b.arena_bytes / 1048576.0, peak_rss / 1048576.0);
@@ -224,9 +227,23 @@ void print_summary(const ShippedOptions& o, const Base& b, const sim::EvalResult
   std::printf("  %-48s %.1f min; outputs in %s\n", "wall time", minutes, o.out.c_str());
 }
 
+int shipped_stages(const ShippedOptions& o, Stages& stages);
+
 }  // namespace
 
 int shipped(const ShippedOptions& o) {
+  Stages stages(6);
+  try {
+    return shipped_stages(o, stages);
+  } catch (const std::exception& e) {
+    const std::string where = stages.current();
+    throw std::runtime_error(where.empty() ? e.what() : "stage " + where + ": " + e.what());
+  }
+}
+
+namespace {
+
+int shipped_stages(const ShippedOptions& o, Stages& stages) {
   if (o.model.empty())
     throw std::runtime_error(
         "the shipped model targets/sim/policies/edge_multi.smodp was not found; run from the "
@@ -234,10 +251,17 @@ int shipped(const ShippedOptions& o) {
   const std::vector<int> multi_tasks = o.quick ? std::vector<int>{0, 1} : std::vector<int>{};
   const std::vector<int> ood_tasks = o.quick ? std::vector<int>{0, 1} : std::vector<int>{};
   const int ood_count = o.quick ? 2 : static_cast<int>(sim::make_suite("ood").tasks.size());
-  std::printf("smodp demo: the shipped model closed loop, few-shot transfer to new tasks, and "
-              "its profile; about %d minutes on 2 cores (stages reuse what %s already holds)\n",
-              o.quick ? 2 : 20, o.out.c_str());
-  Stages stages(6);
+  // Rates measured on the 2-core development machine (docs/results.md): about 0.7 s per
+  // closed-loop episode with 2 workers, 2.2 training steps per second of batch 32.
+  const double est_min =
+      (30 + 0.7 * (2 * o.episodes * (o.quick ? 2 : 20) + 2 * o.transfer_episodes * ood_count) +
+       o.transfer_steps * o.batch / 32.0 / 2.2 + 20 * o.profile_episodes) /
+      60.0;
+  std::printf(
+      "smodp demo: the shipped model closed loop, few-shot transfer to new tasks, and "
+      "its profile; about %.0f minutes on 2 cores (stages reuse what %s already "
+      "holds)\n",
+      std::max(1.0, est_min), o.out.c_str());
   const std::string base_dir = o.out + "/shipped", tr_dir = o.out + "/transfer";
 
   stages.begin("the shipped model, and its weights as a float32 checkpoint");
@@ -254,8 +278,10 @@ int shipped(const ShippedOptions& o) {
                " ood tasks (object-receptacle pairs the model never saw)");
   const std::string data = collect_ood(o, ood_tasks, tr_dir + "/data");
 
-  stages.begin("transfer: the skill predictor and routers trained from the shipped weights, "
-               "experts frozen (at most " + std::to_string(o.transfer_steps) + " steps)");
+  stages.begin(
+      "transfer: the skill predictor and routers trained from the shipped weights, "
+      "experts frozen (at most " +
+      std::to_string(o.transfer_steps) + " steps)");
   const std::string run = tr_dir + "/train";
   const Transfer t = train_transfer(o, base_dir, data, run);
   auto tck = models::read_checkpoint(run + "/model.safetensors");
@@ -316,6 +342,8 @@ int shipped(const ShippedOptions& o) {
   std::ofstream(o.out + "/summary.json") << j.dump(2) << "\n";
   return 0;
 }
+
+}  // namespace
 
 std::string find_shipped_model(const char* argv0) {
   const fs::path rel = "targets/sim/policies/edge_multi.smodp";

@@ -104,7 +104,8 @@ void AdamW::step(TensorMap* params, const TensorMap& grads, double lr) {
   }
 }
 
-Ema::Ema(const TensorMap& params, double decay) : decay_(decay), w_(params) {}
+Ema::Ema(const TensorMap& params, double decay, const std::vector<std::string>& averaged)
+    : decay_(decay), w_(params), averaged_(averaged.begin(), averaged.end()) {}
 
 double Ema::decay_at(int64_t k) const {
   return std::min(decay_, (1.0 + static_cast<double>(k)) / (10.0 + static_cast<double>(k)));
@@ -114,7 +115,8 @@ void Ema::update(const TensorMap& params, int64_t k) {
   const float d = static_cast<float>(decay_at(k));
   for (auto& [name, w] : w_) {
     const std::vector<float>& p = params.at(name);
-    if (name.rfind("norm.", 0) == 0) {
+    const bool frozen = !averaged_.empty() && averaged_.count(name) == 0;
+    if (frozen || name.rfind("norm.", 0) == 0) {
       w = p;
       continue;
     }

@@ -165,7 +165,7 @@ TrainSummary train(const TrainOptions& o) {
     }
   }
   opt.set_steps(st.step);
-  Ema ema(st.ema, o.ema_decay);
+  Ema ema(st.ema, o.ema_decay, opt.trainable());
   std::fprintf(stderr, "train: config %s, %lld trainable of %lld parameters (freeze %s)\n",
                cfg.name, static_cast<long long>(opt.trainable_parameters()),
                static_cast<long long>(opt.total_parameters()), to_string(o.freeze));

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -73,10 +74,12 @@ class AdamW {
 
 // Exponential moving average of the weights, exported as the final model. The decay warms up
 // as min(decay, (1 + k) / (10 + k)) after k updates so early weights do not dominate a short
-// run. Statistics are copied, not averaged.
+// run. Statistics are copied, not averaged, and so are frozen tensors (those not in
+// `averaged`, when it is given): d * w + (1 - d) * w is not w in float arithmetic, and a frozen
+// tensor must come out of training bit for bit as it went in.
 class Ema {
  public:
-  Ema(const TensorMap& params, double decay);
+  Ema(const TensorMap& params, double decay, const std::vector<std::string>& averaged = {});
   void update(const TensorMap& params, int64_t k);
   double decay_at(int64_t k) const;
   TensorMap& weights() { return w_; }
@@ -85,6 +88,7 @@ class Ema {
  private:
   double decay_;
   TensorMap w_;
+  std::set<std::string> averaged_;  // empty: every tensor but the statistics
 };
 
 }  // namespace smodp::trainer
