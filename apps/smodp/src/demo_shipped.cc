@@ -138,7 +138,11 @@ Transfer train_transfer(const ShippedOptions& o, const std::string& base_dir,
     t.reused = true;
     return t;
   }
+  // A run stopped by its time limit continues where it stopped (same options, same data).
+  const bool resume = done(run, "partial " + stamp) && fs::exists(run + "/checkpoint.safetensors");
+  if (resume) std::printf("  resuming %s: an earlier run stopped at its time limit\n", run.c_str());
   trainer::TrainOptions to;
+  to.resume = resume;
   to.config = base_dir + "/shipped_config.json";
   to.data = {data};
   to.annotations = data + "/annotations.json";
@@ -163,7 +167,12 @@ Transfer train_transfer(const ShippedOptions& o, const std::string& base_dir,
       static_cast<long long>(t.steps), t.seconds, static_cast<long long>(t.trainable),
       static_cast<long long>(t.total), 100.0 * t.trainable / std::max<int64_t>(1, t.total),
       t.diffusion);
-  mark_done(run, stamp);
+  mark_done(run, r.completed ? stamp : "partial " + stamp);
+  if (!r.completed)
+    std::printf(
+        "  stopped by the %.0f-minute limit before %lld steps: the transfer figures "
+        "below are for a shorter training (rerun the demo to continue it)\n",
+        o.transfer_minutes, static_cast<long long>(o.transfer_steps));
   return t;
 }
 
