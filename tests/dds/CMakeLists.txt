@@ -3,6 +3,9 @@
 if(TARGET smodp_preprocess)
   smodp_add_test(smodp_preprocess_test preprocess_test.cc LIBS smodp_preprocess smodp::opencv)
 endif()
+if(TARGET smodp_dds)
+  smodp_add_test(smodp_dds_checks_test checks_test.cc LIBS smodp_dds)
+endif()
 if(TARGET smodp_dds AND TARGET smodp)
   smodp_add_test(smodp_dds_node_test node_test.cc dds_harness.cc
                  LIBS smodp_dds smodp_sdk smodp_models_io)

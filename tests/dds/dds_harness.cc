@@ -6,7 +6,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstring>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -113,6 +115,8 @@ FakeRobot::FakeRobot(int domain) : p_(domain) {
   joints_ = p_.writer(&sensor_msgs_msg_dds__JointState__desc, "rt/robot/joint_states",
                       dds::sensor_qos(2));
   task_ = p_.writer(&smodp_msgs_msg_dds__Task__desc, "rt/smodp/task", dds::latched_qos());
+  instruction_ =
+      p_.writer(&std_msgs_msg_dds__String__desc, "rt/smodp/instruction", dds::reliable_qos(1));
   chunk_ = p_.reader(&smodp_msgs_msg_dds__ActionChunk__desc, "rt/smodp/action_chunk",
                      dds::reliable_qos(50));
   traj_ = p_.reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, "rt/smodp/joint_trajectory",
@@ -178,6 +182,12 @@ void FakeRobot::send_joints(int64_t stamp, const std::vector<double>& pos) {
   m.header.frame_id = const_cast<char*>("base");
   dds::borrow(&m.position, const_cast<double*>(pos.data()), pos.size());
   dds_write(joints_, &m);
+}
+
+void FakeRobot::send_instruction(const std::string& text) {
+  std_msgs_msg_dds__String_ m{};
+  m.data = const_cast<char*>(text.c_str());
+  dds_write(instruction_, &m);
 }
 
 void FakeRobot::send_observation(int64_t stamp, const std::vector<uint8_t>& rgb, int size,
@@ -292,6 +302,54 @@ std::vector<double> test_joints(int seed) {
   std::vector<double> p(9);
   for (int i = 0; i < 9; ++i) p[i] = 0.01 * (i + 1) + 0.001 * seed;
   return p;
+}
+
+}  // namespace smodp::test
+
+namespace smodp::test {
+
+namespace {
+
+size_t text_length(const char* s) {
+  return s ? std::strlen(s) : 0;
+}
+
+}  // namespace
+
+FakeRobot::Published FakeRobot::count_published(double seconds) {
+  Published out;
+  poll_until(seconds, [&] {
+    dds::take_each<smodp_msgs_msg_dds__Heartbeat_>(hb_, [&](const auto& h) {
+      out.heartbeats++;
+      for (const char* t : {h.state_name, h.reason, h.task, h.model, h.header.frame_id})
+        out.longest_text = std::max(out.longest_text, text_length(t));
+    });
+    dds::take_each<diagnostic_msgs_msg_dds__DiagnosticArray_>(diag_, [&](const auto& a) {
+      out.diagnostics++;
+      for (uint32_t s = 0; s < a.status._length; ++s) {
+        const auto& st = a.status._buffer[s];
+        for (const char* t : {st.name, st.message, st.hardware_id})
+          out.longest_text = std::max(out.longest_text, text_length(t));
+        for (uint32_t k = 0; k < st.values._length; ++k) {
+          const auto& kv = st.values._buffer[k];
+          out.longest_text = std::max(out.longest_text, text_length(kv.value));
+          const std::string key = kv.key ? kv.key : "";
+          const std::string value = kv.value ? kv.value : "";
+          if (key == "last_rejection") out.last_rejection = value;
+          if (key == "malformed_images") out.malformed_images = value;
+          if (key == "malformed_joint_states") out.malformed_joint_states = value;
+          if (key == "unknown_tasks") out.unknown_tasks = value;
+        }
+      }
+    });
+    return false;  // count for the whole time
+  });
+  return out;
+}
+
+void FakeRobot::drain_status() {
+  dds::take_each<smodp_msgs_msg_dds__Heartbeat_>(hb_, [](const auto&) {});
+  dds::take_each<diagnostic_msgs_msg_dds__DiagnosticArray_>(diag_, [](const auto&) {});
 }
 
 }  // namespace smodp::test

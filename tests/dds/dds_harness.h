@@ -55,6 +55,7 @@ class FakeRobot {
   void send_image(int camera, int64_t stamp, int w, int h, const char* enc, int step,
                   const std::vector<uint8_t>& data);
   void send_joints(int64_t stamp, const std::vector<double>& pos);
+  void send_instruction(const std::string& text);  // std_msgs/String on rt/smodp/instruction
   // Both cameras (RGB, w x h) and joint states with one stamp.
   void send_observation(int64_t stamp, const std::vector<uint8_t>& rgb, int size,
                         const std::vector<double>& pos);
@@ -94,9 +95,19 @@ class FakeRobot {
   bool wait_diagnostic(const std::string& key, bool (*pred)(const std::string&), double seconds,
                        std::string* value = nullptr);
 
+  // What the node published on its heartbeat and diagnostics topics over a time, taken as it
+  // arrives (the readers keep 50 samples; a burst would otherwise hide in their history).
+  struct Published {
+    int heartbeats = 0, diagnostics = 0;
+    size_t longest_text = 0;  // the longest text field of any heartbeat or diagnostics
+    std::string last_rejection, malformed_images, malformed_joint_states, unknown_tasks;
+  };
+  Published count_published(double seconds);
+  void drain_status();  // drops every heartbeat and diagnostics received so far
+
  private:
   dds::Participant p_;
-  dds_entity_t cam_[2], joints_, task_, chunk_, traj_, hb_, diag_;
+  dds_entity_t cam_[2], joints_, task_, instruction_, chunk_, traj_, hb_, diag_;
   int chunks_seen_ = 0;
 };
 

@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "dds_harness.h"
+#include "smodp/dds/checks.h"
 #include "smodp/sdk/policy_runner.h"
 
 namespace smodp::test {
@@ -217,6 +218,125 @@ TEST_F(NodeTest, RestartedNodePicksUpTheLatchedTaskAndServesAgain) {
   stop = true;
   streamer.join();
   EXPECT_EQ(node_->stop(SIGTERM), 0);
+}
+
+// Thousands of bad samples in two seconds (frames with a 100 KiB encoding name, NaN joint
+// states, 100 KiB unknown instructions): the node publishes heartbeat and diagnostics at
+// their configured rates (20 Hz and 10 Hz here), the counters carry the whole burst, every
+// text field stays within kMaxTextBytes and -v logs a few lines, not one per sample.
+TEST_F(NodeTest, BurstOfBadInputIsCountedAtTheConfiguredRatesWithBoundedText) {
+  start(68);
+  robot_->send_task(kTask, 1, false, 0);
+  ASSERT_TRUE(robot_->wait_task(1, 5)) << node_->log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the task's own publications
+  robot_->drain_status();
+  const size_t log_before = node_->log().size();
+  const std::string huge(100 * 1024, 'x');
+  const auto img = test_image(kSize, 5);
+  std::vector<double> nan_pos = test_joints(5);
+  nan_pos[2] = std::nan("");
+  constexpr double kSeconds = 2.0;
+  FakeRobot::Published pub;
+  std::thread counter([&] { pub = robot_->count_published(kSeconds); });
+  int sent = 0;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(kSeconds);
+  while (std::chrono::steady_clock::now() < until) {
+    const int64_t s = dds::now_ns();
+    robot_->send_image(0, s, kSize, kSize, huge.c_str(), kSize * 3, img);
+    robot_->send_image(1, s, kSize, kSize, "rgb8", kSize * 3 - 1, img);
+    robot_->send_joints(s, nan_pos);
+    robot_->send_instruction(huge + std::to_string(sent));
+    sent += 4;
+    std::this_thread::sleep_for(std::chrono::microseconds(500));
+  }
+  counter.join();
+  std::printf("sent %d bad samples in %.1f s; node published %d heartbeats, %d diagnostics; "
+              "longest text %zu bytes; malformed_images %s\n",
+              sent, kSeconds, pub.heartbeats, pub.diagnostics, pub.longest_text,
+              pub.malformed_images.c_str());
+  ASSERT_GT(sent, 1000);
+  // The configured rates, with one period of slack at each end of the window.
+  EXPECT_LE(pub.heartbeats, 20 * kSeconds + 2);
+  EXPECT_LE(pub.diagnostics, 10 * kSeconds + 2);
+  // ... and it kept publishing through the burst (lenient: a loaded machine may be late).
+  EXPECT_GE(pub.heartbeats, 10);
+  EXPECT_GE(pub.diagnostics, 5);
+  EXPECT_LE(pub.longest_text, dds::kMaxTextBytes);
+  EXPECT_FALSE(pub.last_rejection.empty());
+  // Counters accumulate between publications: far more than one per diagnostics message.
+  EXPECT_GT(std::stoll(pub.malformed_images), 10LL * pub.diagnostics) << pub.malformed_images;
+  EXPECT_GT(std::stoll(pub.malformed_joint_states), 10LL * pub.diagnostics);
+  EXPECT_GT(std::stoll(pub.unknown_tasks), 1);
+  // -v: at most one line per second per reason (4 reasons over ~2 s, each <= 256 bytes + note).
+  const size_t logged = node_->log().size() - log_before;
+  EXPECT_LE(logged, 4u * 1024) << node_->log().substr(log_before, 2000);
+  EXPECT_TRUE(node_->running());
+}
+
+// A state or task change may bring one publication forward per period, never more: a robot
+// switching tasks as fast as it can still gets at most twice the configured rate.
+TEST_F(NodeTest, TaskChangesPublishEarlyAtMostOncePerPeriod) {
+  start(69);
+  robot_->send_task(kTask, 1, false, 0);
+  ASSERT_TRUE(robot_->wait_task(1, 5)) << node_->log();
+  robot_->drain_status();
+  constexpr double kSeconds = 1.5;
+  FakeRobot::Published pub;
+  std::thread counter([&] { pub = robot_->count_published(kSeconds); });
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(kSeconds);
+  for (int i = 0; std::chrono::steady_clock::now() < until; ++i) {
+    robot_->send_instruction(i % 2 ? kTask : "open the drawer");
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  counter.join();
+  std::printf("task flipping for %.1f s: %d heartbeats, %d diagnostics\n", kSeconds,
+              pub.heartbeats, pub.diagnostics);
+  EXPECT_LE(pub.heartbeats, 2 * 20 * kSeconds + 2);
+  EXPECT_LE(pub.diagnostics, 2 * 10 * kSeconds + 2);
+  EXPECT_GE(pub.heartbeats, 10);
+}
+
+// A camera whose frames are all rejected goes stale; the hold names the rejection, which is
+// what the robot has to fix.
+TEST_F(NodeTest, HoldNamesTheRejectionThatCausedIt) {
+  start(70, ", \"max_age\": 0.3");
+  robot_->send_task(kTask, 1, false, 0);
+  ASSERT_TRUE(robot_->wait_task(1, 5)) << node_->log();
+  const auto img = test_image(kSize, 6);
+  const auto pos = test_joints(6);
+  FakeRobot::Chunk c;
+  bool got = false;
+  for (int attempt = 0; attempt < 5 && !got; ++attempt) {
+    const int64_t s = dds::now_ns();
+    robot_->send_observation(s, img, kSize, pos);
+    got = robot_->wait_chunk(s, 2, &c);
+  }
+  ASSERT_TRUE(got) << node_->log();
+  FakeRobot::Heartbeat hb;
+  bool held = false;
+  for (int i = 0; i < 60 && !held; ++i) {
+    const int64_t s = dds::now_ns();
+    robot_->send_image(0, s, kSize, kSize, "yuv422", kSize * 2, img);
+    robot_->send_image(1, s, kSize, kSize, "rgb8", kSize * 3, img);
+    robot_->send_joints(s, pos);
+    held = robot_->wait_heartbeat("HOLD", "rejected", 0.05, &hb);
+  }
+  ASSERT_TRUE(held) << node_->log();
+  EXPECT_NE(hb.reason.find("camera agentview"), std::string::npos) << hb.reason;
+  EXPECT_NE(hb.reason.find("unsupported encoding 'yuv422'"), std::string::npos) << hb.reason;
+  // Joint states rejected while the cameras are fine: the hold names the joint states.
+  bool joints_held = false;
+  std::vector<double> nan_pos = pos;
+  nan_pos[0] = std::nan("");
+  for (int i = 0; i < 60 && !joints_held; ++i) {
+    const int64_t s = dds::now_ns();
+    robot_->send_image(0, s, kSize, kSize, "rgb8", kSize * 3, img);
+    robot_->send_image(1, s, kSize, kSize, "rgb8", kSize * 3, img);
+    robot_->send_joints(s, nan_pos);
+    joints_held = robot_->wait_heartbeat("HOLD", "joint states rejected", 0.05, &hb);
+  }
+  ASSERT_TRUE(joints_held) << node_->log();
+  EXPECT_NE(hb.reason.find("not finite"), std::string::npos) << hb.reason;
 }
 
 }  // namespace

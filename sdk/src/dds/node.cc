@@ -111,9 +111,7 @@ void PolicyNode::Impl::set_state(NodeState s, const std::string& why) {
   st = s;
   reason = why;
   state_dirty = true;
-  if (cfg.verbose)
-    std::fprintf(stderr, "smodp node: %s%s%s\n", to_string(s), why.empty() ? "" : ": ",
-                 why.c_str());
+  if (cfg.verbose) log_limit.log("state", to_string(s) + (why.empty() ? "" : ": " + why));
   // An empty trajectory is how ROS controllers are told to stop following the last one.
   if (entering_hold) publish_stop();
 }
@@ -130,11 +128,14 @@ void PolicyNode::Impl::on_image(CameraSlot& cam, const sensor_msgs_msg_dds__Imag
   std::string why;
   // Preprocess outside the lock into the camera's scratch, then publish it into the history.
   if (!cam.pre->run(fv, cam.scratch.data(), &why)) {
+    // Counted, remembered and left for the next periodic diagnostics: a burst of bad frames
+    // must not turn into a burst of publications.
     stats.malformed_images++;
     std::lock_guard<std::mutex> lk(mu);
-    cam.last_error = why;
-    last_rejection = "camera " + cam.cfg.name + ": " + why;
-    state_dirty = true;
+    cam.last_error = bounded_text(why, kMaxTextBytes / 2);
+    cam.reject_ns = now_ns();
+    last_rejection = bounded_text("camera " + cam.cfg.name + ": " + cam.last_error);
+    if (cfg.verbose) log_limit.log("rejected image", "rejected " + last_rejection);
     return;
   }
   const double pre_ms = ms_since(t0);
@@ -156,43 +157,22 @@ void PolicyNode::Impl::on_image(CameraSlot& cam, const sensor_msgs_msg_dds__Imag
 void PolicyNode::Impl::on_joint_state(const sensor_msgs_msg_dds__JointState_& m) {
   const int P = mc.proprio_dim;
   std::lock_guard<std::mutex> lk(mu);
-  std::string why;
   float* vals = joint_tmp.data();
-  if (cfg.joint_names.empty()) {
-    if (static_cast<int>(m.position._length) != P)
-      why = "position has " + std::to_string(m.position._length) + " values, proprio_dim is " +
-            std::to_string(P);
-  } else if (m.name._length != m.position._length) {
-    why = "name and position lengths differ";
-  }
-  for (int i = 0; i < P && why.empty(); ++i) {
-    int src = i;
-    if (!cfg.joint_names.empty()) {
-      src = -1;
-      for (uint32_t k = 0; k < m.name._length && src < 0; ++k)
-        if (m.name._buffer[k] && cfg.joint_names[i] == m.name._buffer[k]) src = static_cast<int>(k);
-      if (src < 0) {
-        why = "no joint named '" + cfg.joint_names[i] + "'";
-        break;
-      }
-    }
-    const double v = m.position._buffer[src];
-    if (!std::isfinite(v)) {
-      why = "position[" + std::to_string(src) + "] is not finite";
-      break;
-    }
-    vals[i] = static_cast<float>(v);
-  }
+  const std::string why =
+      check_joint_state(m.name._buffer, m.name._length, m.position._buffer, m.position._length,
+                        cfg.joint_names, P, vals);
   if (!why.empty()) {
     stats.malformed_joint_states++;
-    last_rejection = "joint states: " + why;
-    state_dirty = true;
+    joint_error = why;
+    joint_reject_ns = now_ns();
+    last_rejection = bounded_text("joint states: " + why);
+    if (cfg.verbose) log_limit.log("rejected joint state", "rejected " + last_rejection);
     return;  // the ring slot is overwritten by the next valid sample
   }
   JointSample& js = joints[joint_next];
   std::copy(vals, vals + P, js.values.begin());
   js.stamp_ns = to_ns(m.header.stamp);
-  js.receive_ns = now_ns();
+  js.receive_ns = joint_receive_ns = now_ns();
   joint_next = (joint_next + 1) % kJointRing;
   joint_count = std::min(joint_count + 1, kJointRing);
 }
@@ -203,14 +183,13 @@ void PolicyNode::Impl::on_task(const std::string& text, uint32_t id, bool seeded
   if (task.set && task.text == text && task.id == id) return;  // a repeat of the current task
   if (index < 0 && cfg.unknown_task == UnknownTask::kReject) {
     stats.unknown_tasks++;
-    last_rejection = "unknown task '" + text + "' (the model has " +
-                     std::to_string(runner->view().task_count()) + " tasks)";
-    state_dirty = true;
-    if (cfg.verbose) std::fprintf(stderr, "smodp node: rejected %s\n", last_rejection.c_str());
+    last_rejection = describe_unknown_task(text, runner->view().task_count());
+    if (cfg.verbose) log_limit.log("rejected task", "rejected " + last_rejection);
     return;
   }
   task.set = true;
   task.text = text;
+  task.shown = bounded_text(text);
   task.id = id;
   task.index = index;
   if (index < 0) {  // the built-in encoder, as `smodp eval` does for tasks outside the table
@@ -227,8 +206,8 @@ void PolicyNode::Impl::on_task(const std::string& text, uint32_t id, bool seeded
   }
   state_dirty = true;
   if (cfg.verbose)
-    std::fprintf(stderr, "smodp node: task '%s' (id %u, table index %d)\n", text.c_str(), id,
-                 index);
+    log_limit.log("task", "task '" + bounded_text(text, kMaxQuotedBytes) + "' (id " +
+                              std::to_string(id) + ", table index " + std::to_string(index) + ")");
 }
 
 // With `mu` held: hands the newest synchronised, fresh observation to the policy thread.
@@ -296,25 +275,24 @@ void PolicyNode::Impl::update_state(int64_t now) {
   for (const auto& c : cams) any = any || c.stamp_ns != 0;
   std::string why;
   for (const auto& c : cams) {
+    // A stream that goes quiet because its samples are being rejected is held for the
+    // rejection, which is what the robot has to fix, not for the staleness it causes.
+    const bool rejecting = c.reject_ns > c.receive_ns;
     if (c.stamp_ns == 0) {
       why = "camera " + c.cfg.name + ": no frame received" +
             (c.last_error.empty() ? "" : " (last rejected: " + c.last_error + ")");
       break;
     }
     if (now - c.stamp_ns > max_age) {
-      why = "camera " + c.cfg.name + " stale: newest frame " + secs((now - c.stamp_ns) * 1e-9) +
-            " old (max_age " + secs(cfg.max_age) + ")";
+      why = rejecting ? "camera " + c.cfg.name + ": frames rejected (" + c.last_error +
+                            "); newest valid frame " + secs((now - c.stamp_ns) * 1e-9) + " old"
+                      : "camera " + c.cfg.name + " stale: newest frame " +
+                            secs((now - c.stamp_ns) * 1e-9) + " old (max_age " +
+                            secs(cfg.max_age) + ")";
       break;
     }
   }
-  if (why.empty()) {
-    int64_t newest = 0;
-    for (int k = 0; k < joint_count; ++k) newest = std::max(newest, joints[k].stamp_ns);
-    if (joint_count == 0)
-      why = "joint states: none received";
-    else if (now - newest > max_age)
-      why = "joint states stale: newest " + secs((now - newest) * 1e-9) + " old";
-  }
+  if (why.empty()) why = joint_problem(now, max_age);
   if (why.empty() && !sync_problem.empty() &&
       now - std::max(last_chunk_ns, running_since_ns) > max_age)
     why = "no synchronised observation: " + sync_problem;
@@ -322,14 +300,26 @@ void PolicyNode::Impl::update_state(int64_t now) {
   set_state(any ? NodeState::kHold : NodeState::kWaiting, why);
 }
 
+std::string PolicyNode::Impl::joint_problem(int64_t now, int64_t max_age) const {
+  const std::string rejected = joint_reject_ns > joint_receive_ns
+                                   ? "joint states rejected (" + bounded_text(joint_error, 128) + ")"
+                                   : "";
+  int64_t newest = 0;
+  for (int k = 0; k < joint_count; ++k) newest = std::max(newest, joints[k].stamp_ns);
+  if (joint_count == 0) return rejected.empty() ? "joint states: none received" : rejected;
+  if (now - newest <= max_age) return "";
+  const std::string age = secs((now - newest) * 1e-9) + " old";
+  return rejected.empty() ? "joint states stale: newest " + age
+                          : rejected + "; newest valid " + age;
+}
+
 void PolicyNode::Impl::wait_until(int64_t t) {
   if (wake_at == 0 || t < wake_at) wake_at = t;
 }
 
 void PolicyNode::Impl::receive_loop() {
-  const int64_t hb_period = static_cast<int64_t>(1e9 / cfg.heartbeat_hz);
-  const int64_t diag_period = static_cast<int64_t>(1e9 / cfg.diagnostics_hz);
-  int64_t next_hb = 0, next_diag = 0;
+  PublishSchedule heartbeats(static_cast<int64_t>(1e9 / cfg.heartbeat_hz));
+  PublishSchedule diagnostics(static_cast<int64_t>(1e9 / cfg.diagnostics_hz));
   dds_attach_t triggered[16];
   for (;;) {
     dds_duration_t timeout = kTick;
@@ -369,14 +359,8 @@ void PolicyNode::Impl::receive_loop() {
       dirty = state_dirty;
       state_dirty = false;
     }
-    if (dirty || now >= next_hb) {
-      publish_heartbeat();
-      next_hb = now + hb_period;
-    }
-    if (dirty || now >= next_diag) {
-      publish_diagnostics();
-      next_diag = now + diag_period;
-    }
+    if (heartbeats.due(now, dirty)) publish_heartbeat();
+    if (diagnostics.due(now, dirty)) publish_diagnostics();
   }
 }
 
@@ -398,7 +382,7 @@ void PolicyNode::Impl::policy_loop() {
       for (size_t i = 0; i < in_ptrs.size(); ++i) in_ptrs[i] = in_images.data() + i * frame;
       std::copy(request_proprio.begin(), request_proprio.end(), in_proprio.begin());
       if (task.index < 0) std::copy(task.embedding.begin(), task.embedding.end(), in_goal.begin());
-      t.text.assign(task.text);  // small; reuses capacity after the first chunk
+      t.text.assign(task.shown);  // bounded; reuses capacity after the first chunk
       t.id = task.id;
       t.index = task.index;
       seed = task.base_seed + task.chunks;
@@ -424,8 +408,9 @@ void PolicyNode::Impl::policy_loop() {
     if (!s.ok()) {
       stats.policy_errors++;
       std::lock_guard<std::mutex> lk(mu);
-      last_rejection = std::string("policy: ") + runtime::to_string(s.code) + ": " + s.message;
-      state_dirty = true;
+      last_rejection =
+          bounded_text(std::string("policy: ") + runtime::to_string(s.code) + ": " + s.message);
+      if (cfg.verbose) log_limit.log("policy error", last_rejection);
       continue;
     }
     const int64_t pub = now_ns();

@@ -8,6 +8,7 @@
 #include <thread>
 #include <vector>
 
+#include "smodp/dds/checks.h"
 #include "smodp/dds/node.h"
 #include "smodp/dds/participant.h"
 #include "smodp/sdk/policy_runner.h"
@@ -25,7 +26,8 @@ struct CameraSlot {
   int64_t receive_ns = 0;  // when it arrived
   double preprocess_ms = 0;
   bool refill = false;  // the next frame fills the whole history
-  std::string last_error;
+  std::string last_error;  // why the newest rejected frame was rejected (bounded)
+  int64_t reject_ns = 0;   // when it arrived; 0: none rejected
 };
 
 struct JointSample {
@@ -38,6 +40,7 @@ struct JointSample {
 struct TaskSlot {
   bool set = false;
   std::string text;
+  std::string shown;  // `text` as published: bounded_text(text)
   uint32_t id = 0;
   int index = -1;
   std::vector<float> embedding;
@@ -67,6 +70,7 @@ struct PolicyNode::Impl {
   void try_trigger(int64_t now);
   void wait_until(int64_t t);  // with mu held: look again at time t (ns) at the latest
   void update_state(int64_t now);
+  std::string joint_problem(int64_t now, int64_t max_age) const;  // "" when fresh
   void set_state(NodeState s, const std::string& reason);
 
   // node_publish.cc
@@ -104,7 +108,10 @@ struct PolicyNode::Impl {
   std::string sync_problem;
   NodeState st = NodeState::kIdle;
   std::string reason = "no task";
-  std::string last_rejection;
+  std::string last_rejection;  // bounded
+  std::string joint_error;     // why the newest rejected joint state was rejected
+  int64_t joint_reject_ns = 0;
+  int64_t joint_receive_ns = 0;  // when the newest valid joint state arrived
   std::vector<double> latencies_ms;  // ring of the last chunks' observation-to-publish times
   size_t latency_next = 0;
   double last_preprocess_ms = 0, last_inference_ms = 0, last_latency_ms = 0;
@@ -112,7 +119,8 @@ struct PolicyNode::Impl {
   NodeStats stats;
   std::thread receiver, worker;
   bool started = false;
-  bool state_dirty = false;
+  bool state_dirty = false;  // the state or the task changed: publish soon (not on rejections)
+  LogLimiter log_limit;      // -v lines, at most one per second per reason
   uint64_t heartbeat_seq = 0;
 
   // Preallocated policy inputs and outgoing message storage (node_publish.cc).

@@ -94,9 +94,9 @@ void PolicyNode::Impl::publish_heartbeat() {
     std::lock_guard<std::mutex> lk(mu);
     hb.state = static_cast<uint8_t>(st);
     state_name = to_string(st);
-    why = reason;
+    why = bounded_text(reason);
     hb.task_id = task.id;
-    task_text = task.set ? task.text : "";
+    task_text = task.set ? task.shown : "";
   }
   hb.task = cstr(task_text);
   hb.header.stamp = to_time(now_ns());
@@ -105,7 +105,8 @@ void PolicyNode::Impl::publish_heartbeat() {
   hb.state_name = cstr(state_name);
   hb.reason = cstr(why);
   hb.chunks = stats.chunks.load();
-  hb.model = cstr(model_path);
+  const std::string model = bounded_text(model_path);
+  hb.model = cstr(model);
   dds_write(heartbeat_writer, &hb);
 }
 
@@ -123,15 +124,16 @@ void PolicyNode::Impl::publish_diagnostics() {
     level = st == NodeState::kRunning || st == NodeState::kIdle ? 0
             : st == NodeState::kError                           ? 2
                                                                 : 1;
-    message = std::string(to_string(st)) + (reason.empty() ? "" : ": " + reason);
+    const std::string why = bounded_text(reason);
+    message = bounded_text(std::string(to_string(st)) + (why.empty() ? "" : ": " + why));
     std::vector<double> l = latencies_ms;
     std::sort(l.begin(), l.end());
     auto pct = [&](double p) {
       return l.empty() ? 0.0 : l[std::min(l.size() - 1, size_t(p * l.size()))];
     };
     kv = {{"state", to_string(st)},
-          {"reason", reason},
-          {"task", task.set ? task.text : ""},
+          {"reason", why},
+          {"task", task.set ? task.shown : ""},
           {"task_id", std::to_string(task.id)},
           {"latency_ms_last", num(last_latency_ms)},
           {"latency_ms_p50", num(pct(0.5))},
