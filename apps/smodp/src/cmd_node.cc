@@ -74,7 +74,9 @@ int run_node(int argc, char** argv) {
   app.add_option("--seed", seed, "chunk seed base for tasks given without a seed");
   app.add_option("--kernel", kernel, "auto, scalar, avx2, vnni or neon");
   app.add_option("--duration", duration, "stop after this many seconds (0: run until a signal)");
-  app.add_flag("--verbose,-v", verbose, "log state changes and tasks to stderr");
+  app.add_flag("--verbose,-v", verbose,
+               "log state changes, tasks and rejected input to stderr (at most one line per "
+               "second for each kind)");
   CLI11_PARSE(app, argc, argv);
   const sigset_t set = block_stop_signals();
   try {
