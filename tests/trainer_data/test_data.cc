@@ -7,7 +7,10 @@
 
 #include "fixture.h"
 #include "smodp/models/config_json.h"
+#include "smodp/trainer/annotations.h"
 #include "smodp/trainer/data.h"
+#include "smodp/trainer/embeddings.h"
+#include "smodp/trainer/sampler.h"
 
 namespace smodp::trainer {
 namespace {
@@ -222,6 +225,42 @@ TEST(Hdf5Demos, CameraCountMustFitConfig) {
   three.view_keys = {"agentview_rgb", "eye_in_hand_rgb", "agentview_rgb"};
   EXPECT_NE(error_of([&] { read_demo_file(dir + "/ok.hdf5", three, &cfg); }).find("3 camera keys"),
             std::string::npos);
+}
+
+// --skip-bad-demos: a broken demo, a file that is not HDF5 and a demo without annotation are
+// each left out with their error; without the option the first of them stops the reader.
+TEST(Hdf5Demos, SkipBadDemosLeavesThemOutWithTheirErrors) {
+  const std::string dir = test::temp_dir("skip");
+  test::write_fixture(dir + "/good.hdf5");
+  FixtureOptions nan;
+  nan.nan_action_step = 4;
+  test::write_fixture(dir + "/nan.hdf5", nan);
+  std::ofstream(dir + "/text.hdf5") << "not hdf5";
+  const auto cfg = tiny();
+  const auto files = expand_data_paths({dir});
+  // good.hdf5 reads; the first error is nan.hdf5's demo_0.
+  EXPECT_NE(error_of([&] { read_demos(files, DataOptions{}, &cfg); }).find("nan.hdf5:demo_0"),
+            std::string::npos);
+  DataOptions skip;
+  skip.skip_bad_demos = true;
+  std::vector<std::string> skipped;
+  std::vector<Demo> demos = read_demos(files, skip, &cfg, &skipped);
+  ASSERT_EQ(demos.size(), 5u);  // 3 from good.hdf5, demos 1 and 2 of nan.hdf5
+  ASSERT_EQ(skipped.size(), 2u);
+  EXPECT_NE(skipped[0].find("nan.hdf5:demo_0"), std::string::npos) << skipped[0];
+  EXPECT_NE(skipped[0].find("non-finite value at step 4"), std::string::npos) << skipped[0];
+  EXPECT_NE(skipped[1].find("text.hdf5: not an HDF5 file"), std::string::npos) << skipped[1];
+  // Annotations for good.hdf5 only: nan.hdf5's two readable demos have none.
+  const auto ann = AnnotationSet::parse(test::fixture_annotations("good"), "ann.json");
+  const EmbeddingTable emb(cfg.text_dim);
+  EXPECT_THROW(build_training_set(demos, ann, emb), AnnotationError);
+  const TrainingSet set = build_training_set(demos, ann, emb, kDefaultEndToleranceS, &skipped);
+  EXPECT_EQ(set.demos.size(), 3u);
+  EXPECT_EQ(set.segments.size(), 3u);
+  EXPECT_EQ(set.step_label.size(), 3u);
+  ASSERT_EQ(skipped.size(), 4u);
+  EXPECT_NE(skipped[2].find("no annotation for " + dir + "/nan.hdf5:demo_1"), std::string::npos)
+      << skipped[2];
 }
 
 }  // namespace

@@ -60,6 +60,9 @@ int run_train(int argc, char** argv) {
   app.add_option("--threads", o.threads, "worker threads")->capture_default_str();
   app.add_option("--time-limit", o.time_limit_s, "stop and save after SEC seconds (0: none)");
   app.add_flag("--no-augment", no_augment, "no random-shift augmentation");
+  app.add_flag("--skip-bad-demos", o.data_options.skip_bad_demos,
+               "leave out demonstrations that fail their checks (warning and count) instead "
+               "of stopping at the first");
   app.add_option("--views", views,
                  "comma-separated obs/ camera keys in view order (default "
                  "agentview_rgb,eye_in_hand_rgb)");

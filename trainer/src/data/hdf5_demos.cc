@@ -306,7 +306,10 @@ std::vector<std::string> expand_data_paths(const std::vector<std::string>& args)
 }
 
 std::vector<Demo> read_demo_file(const std::string& path, const DataOptions& opts,
-                                 const models::ModelConfig* cfg) {
+                                 const models::ModelConfig* cfg,
+                                 std::vector<std::string>* skipped) {
+  if (opts.skip_bad_demos && !skipped)
+    throw std::invalid_argument("read_demo_file: skip_bad_demos needs a list for the skipped");
   // The library's own error printer would spam stderr for every probe; our messages suffice.
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   if (H5Fis_hdf5(path.c_str()) <= 0) fail(path, "not an HDF5 file (or truncated)");
@@ -330,16 +333,29 @@ std::vector<Demo> read_demo_file(const std::string& path, const DataOptions& opt
   if (names.empty()) fail(path, "group 'data' has no demo_<i> groups");
   std::sort(names.begin(), names.end());
   std::vector<Demo> demos;
-  for (const auto& [num, name] : names)
-    demos.push_back(read_one(data.get(), path, name, num, opts, cfg));
+  for (const auto& [num, name] : names) {
+    try {
+      demos.push_back(read_one(data.get(), path, name, num, opts, cfg));
+    } catch (const DataError& e) {
+      if (!opts.skip_bad_demos) throw;
+      skipped->push_back(e.what());
+    }
+  }
+  if (demos.empty()) fail(path, "no readable demo (" + std::to_string(names.size()) + " skipped)");
   return demos;
 }
 
 std::vector<Demo> read_demos(const std::vector<std::string>& files, const DataOptions& opts,
-                             const models::ModelConfig* cfg) {
+                             const models::ModelConfig* cfg, std::vector<std::string>* skipped) {
   std::vector<Demo> all;
   for (const auto& f : files) {
-    auto demos = read_demo_file(f, opts, cfg);
+    std::vector<Demo> demos;
+    try {
+      demos = read_demo_file(f, opts, cfg, skipped);
+    } catch (const DataError& e) {
+      if (!opts.skip_bad_demos) throw;
+      skipped->push_back(e.what());
+    }
     for (auto& d : demos) all.push_back(std::move(d));
   }
   return all;

@@ -29,23 +29,42 @@ int64_t TrainingSet::total_steps() const {
   return n;
 }
 
+namespace {
+
+std::vector<SkillSegment> demo_segments(const Demo& d, const AnnotationSet& annotations,
+                                        double end_tolerance_s) {
+  const DemoAnnotation* a = annotations.find(d.file_stem, d.instruction, d.name);
+  if (!a)
+    throw AnnotationError(annotations.source() + ": no annotation for " + d.where() +
+                          " (looked for \"" + d.key() + "\", \"" + d.instruction + "/" + d.name +
+                          "\" and \"" + d.name + "\")");
+  return to_segments(*a, d.length, d.control_freq,
+                     d.where() + " (annotation \"" + d.key() + "\")", end_tolerance_s);
+}
+
+}  // namespace
+
 TrainingSet build_training_set(std::vector<Demo> demos, const AnnotationSet& annotations,
-                               const EmbeddingTable& embeddings, double end_tolerance_s) {
+                               const EmbeddingTable& embeddings, double end_tolerance_s,
+                               std::vector<std::string>* skipped) {
   if (demos.empty()) throw DataError("no demonstrations");
   TrainingSet set;
   std::set<std::string> labels, tasks;
-  for (const Demo& d : demos) {
-    const DemoAnnotation* a = annotations.find(d.file_stem, d.instruction, d.name);
-    if (!a)
-      throw AnnotationError(annotations.source() + ": no annotation for " + d.where() +
-                            " (looked for \"" + d.key() + "\", \"" + d.instruction + "/" + d.name +
-                            "\" and \"" + d.name + "\")");
-    set.segments.push_back(to_segments(*a, d.length, d.control_freq,
-                                       d.where() + " (annotation \"" + d.key() + "\")",
-                                       end_tolerance_s));
+  std::vector<Demo> kept;
+  for (Demo& d : demos) {
+    try {
+      set.segments.push_back(demo_segments(d, annotations, end_tolerance_s));
+    } catch (const AnnotationError& e) {
+      if (!skipped) throw;
+      skipped->push_back(e.what());
+      continue;
+    }
     for (const auto& s : set.segments.back()) labels.insert(s.label);
     tasks.insert(d.instruction);
+    kept.push_back(std::move(d));
   }
+  demos = std::move(kept);
+  if (demos.empty()) throw DataError("no demonstrations left after skipping the bad ones");
   set.labels.assign(labels.begin(), labels.end());
   set.tasks.assign(tasks.begin(), tasks.end());
   for (const auto& l : set.labels) set.label_unit.push_back(unit_vector(embeddings.embed(l)));

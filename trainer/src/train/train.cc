@@ -96,6 +96,19 @@ class Progress {
   Clock::time_point last_{};
 };
 
+// One warning per skipped demo (the first 20; a large dataset with many broken episodes
+// should not bury the progress bar), then the count.
+void report_skipped(const std::vector<std::string>& skipped) {
+  const size_t shown = std::min<size_t>(skipped.size(), 20);
+  for (size_t i = 0; i < shown; ++i)
+    std::fprintf(stderr, "train: warning: skipped %s\n", skipped[i].c_str());
+  if (skipped.size() > shown)
+    std::fprintf(stderr, "train: warning: ... and %zu more\n", skipped.size() - shown);
+  if (!skipped.empty())
+    std::fprintf(stderr, "train: skipped %zu bad demonstrations (--skip-bad-demos)\n",
+                 skipped.size());
+}
+
 }  // namespace
 
 TrainSummary train(const TrainOptions& o) {
@@ -105,13 +118,16 @@ TrainSummary train(const TrainOptions& o) {
   const models::ModelConfig cfg = models::load_config(o.config);
 
   const auto files = expand_data_paths(o.data);
-  std::vector<Demo> demos = read_demos(files, o.data_options, &cfg);
+  std::vector<std::string> skipped;
+  std::vector<Demo> demos = read_demos(files, o.data_options, &cfg, &skipped);
   const AnnotationSet annotations = AnnotationSet::load(o.annotations);
   const EmbeddingTable embeddings = o.embeddings.empty()
                                         ? EmbeddingTable(cfg.text_dim)
                                         : EmbeddingTable::load(o.embeddings, cfg.text_dim);
   const TrainingSet set =
-      build_training_set(std::move(demos), annotations, embeddings, o.end_tolerance_s);
+      build_training_set(std::move(demos), annotations, embeddings, o.end_tolerance_s,
+                         o.data_options.skip_bad_demos ? &skipped : nullptr);
+  report_skipped(skipped);
   std::fprintf(stderr,
                "train: %zu demos (%lld steps) from %zu files, %zu tasks, %zu skill labels\n",
                set.demos.size(), static_cast<long long>(set.total_steps()), files.size(),
@@ -182,6 +198,7 @@ TrainSummary train(const TrainOptions& o) {
   const std::string png = (fs::path(o.out_dir) / "loss_curve.png").string();
 
   TrainSummary sum;
+  sum.skipped = skipped;
   sum.start_step = st.step;
   sum.trainable_parameters = opt.trainable_parameters();
   sum.total_parameters = opt.total_parameters();

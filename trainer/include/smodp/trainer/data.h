@@ -32,6 +32,9 @@ struct DataOptions {
   double default_control_freq = kDefaultControlFreq;
   // > 0: use this frequency for every file, whatever the file says.
   double control_freq_override = 0.0;
+  // Large real datasets have a few broken episodes: leave out a demo (or a whole file) that
+  // fails its checks, with its error in `skipped`, instead of stopping at the first one.
+  bool skip_bad_demos = false;
 };
 
 struct Demo {
@@ -67,11 +70,16 @@ std::vector<std::string> expand_data_paths(const std::vector<std::string>& args)
 
 // Reads every demo of one file, in numeric order of <i>. If `cfg` is given, the data must
 // fit it (views, image size, proprio and action dims).
+// With opts.skip_bad_demos a demo that fails is left out and its DataError message appended
+// to `skipped` (which must then be given); a file without a single readable demo still throws.
 std::vector<Demo> read_demo_file(const std::string& path, const DataOptions& opts,
-                                 const models::ModelConfig* cfg = nullptr);
+                                 const models::ModelConfig* cfg = nullptr,
+                                 std::vector<std::string>* skipped = nullptr);
 
 // All demos of all files, files in the order given.
+// With opts.skip_bad_demos a file that cannot be read at all is skipped as well.
 std::vector<Demo> read_demos(const std::vector<std::string>& files, const DataOptions& opts,
-                             const models::ModelConfig* cfg = nullptr);
+                             const models::ModelConfig* cfg = nullptr,
+                             std::vector<std::string>* skipped = nullptr);
 
 }  // namespace smodp::trainer

@@ -29,10 +29,12 @@ struct TrainingSet {
 };
 
 // Joins demos with their annotations and embeddings. Every demo must be annotated (error
-// naming the demo and the keys tried otherwise).
+// naming the demo and the keys tried otherwise), unless `skipped` is given: then a demo
+// whose annotation is missing or does not fit it is left out and the error appended there.
 TrainingSet build_training_set(std::vector<Demo> demos, const AnnotationSet& annotations,
                                const EmbeddingTable& embeddings,
-                               double end_tolerance_s = kDefaultEndToleranceS);
+                               double end_tolerance_s = kDefaultEndToleranceS,
+                               std::vector<std::string>* skipped = nullptr);
 
 struct NormStats {
   float image_mean[3] = {0.5f, 0.5f, 0.5f};

@@ -53,6 +53,8 @@ struct TrainSummary {
   LossTerms last;
   double seconds = 0;  // wall time of this run
   int64_t trainable_parameters = 0, total_parameters = 0;
+  // With data_options.skip_bad_demos: the error of every demo or file left out.
+  std::vector<std::string> skipped;
 };
 
 // Runs training; throws (DataError, AnnotationError, EmbeddingError, SafeTensorsError,
