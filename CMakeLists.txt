@@ -41,6 +41,13 @@ if(SMODP_ASAN)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(SMODP_FUZZ)
+  # Every library is instrumented for coverage, so the fuzzers (tests/fuzz) can steer into any
+  # parser; only the fuzz targets link libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-format-truncation)
 set(SMODP_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR})

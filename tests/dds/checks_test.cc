@@ -31,6 +31,9 @@ TEST(CheckJointState, CountsNamesAndFiniteValues) {
   const double bad[3] = {0.1, NAN, 0.3};
   EXPECT_NE(check_joint_state(nullptr, 0, bad, 3, {}, 3, out).find("position[1] is not finite"),
             std::string::npos);
+  const double huge[3] = {0.1, 1e300, 0.3};  // finite, but an infinity as a float
+  EXPECT_NE(check_joint_state(nullptr, 0, huge, 3, {}, 3, out).find("out of float range"),
+            std::string::npos);
   const char* names[3] = {"c", nullptr, "a"};
   EXPECT_EQ(check_joint_state(names, 3, pos, 3, {"a", "c"}, 2, out), "");
   EXPECT_FLOAT_EQ(out[0], 0.3f);  // "a" is the third joint

@@ -1,5 +1,6 @@
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "smodp/dds/checks.h"
 
@@ -53,6 +54,10 @@ std::string check_joint_state(const char* const* names, uint32_t n_names, const 
     }
     const double v = position[src];
     if (!std::isfinite(v)) return "position[" + std::to_string(src) + "] is not finite";
+    // A finite double beyond float's range would reach the policy as an infinity (found by
+    // fuzz_node_checks; tests/fuzz/regressions/fuzz_node_checks/joint_out_of_float_range).
+    if (std::fabs(v) > std::numeric_limits<float>::max())
+      return "position[" + std::to_string(src) + "] is out of float range";
     out[i] = static_cast<float>(v);
   }
   return "";

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "smodp/trainer/data.h"
@@ -199,6 +200,9 @@ int demo_number(const std::string& name) {
   int n = 0;
   for (size_t i = 5; i < name.size(); ++i) {
     if (name[i] < '0' || name[i] > '9') return -1;
+    // More digits than an int holds is not a demo index (found by fuzz_hdf5_demos:
+    // tests/fuzz/regressions/fuzz_hdf5_demos/demo_number_overflow).
+    if (n > (std::numeric_limits<int>::max() - 9) / 10) return -1;
     n = n * 10 + (name[i] - '0');
   }
   return n;
