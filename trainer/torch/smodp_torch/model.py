@@ -23,6 +23,15 @@ def _linear(i, o):
     return nn.Linear(i, o)
 
 
+class _GroupNorm(nn.GroupNorm):
+    """GroupNorm in its parameters' dtype. Under bf16 autocast the convolutions hand it bf16
+    activations; CUDA autocast runs group_norm in float32 itself, the CPU's (PyTorch 1.13)
+    rejects the mixed types. Outside autocast the input already has that dtype."""
+
+    def forward(self, x):
+        return super().forward(x.to(self.weight.dtype))
+
+
 def gelu(x):
     return F.gelu(x)  # exact erf form
 
@@ -95,12 +104,12 @@ class _Stage(nn.Module):
     def __init__(self, c, c_next, groups):
         super().__init__()
         self.conv1 = nn.Conv2d(c, c, 3, 1, 1)
-        self.norm1 = nn.GroupNorm(groups, c, eps=LN_EPS)
+        self.norm1 = _GroupNorm(groups, c, eps=LN_EPS)
         self.conv2 = nn.Conv2d(c, c, 3, 1, 1)
-        self.norm2 = nn.GroupNorm(groups, c, eps=LN_EPS)
+        self.norm2 = _GroupNorm(groups, c, eps=LN_EPS)
         if c_next:
             self.down = nn.Conv2d(c, c_next, 3, 2, 1)
-            self.down_norm = nn.GroupNorm(groups, c_next, eps=LN_EPS)
+            self.down_norm = _GroupNorm(groups, c_next, eps=LN_EPS)
 
     def forward(self, y):
         r = F.relu(self.norm1(self.conv1(y)))
@@ -115,7 +124,7 @@ class _Vision(nn.Module):
         super().__init__()
         ch, g = cfg.cnn_channels, cfg.gn_groups
         self.stem = nn.Conv2d(3, ch[0], 3, 2, 1)
-        self.stem_norm = nn.GroupNorm(g, ch[0], eps=LN_EPS)
+        self.stem_norm = _GroupNorm(g, ch[0], eps=LN_EPS)
         self.stages = nn.ModuleList(
             _Stage(c, ch[i + 1] if i + 1 < len(ch) else 0, g) for i, c in enumerate(ch))
         self.proj = _linear(ch[-1], cfg.d_model)
@@ -208,7 +217,9 @@ class Layer(nn.Module):
             if idx.numel() == 0:
                 continue
             y = expert(xn.index_select(0, idx)) * g.index_select(0, idx)[:, e:e + 1]
-            out = out.index_add(0, idx, y)
+            # Under autocast the expert's output is bf16 and the residual stream float32;
+            # index_add is not an autocast op and needs one type.
+            out = out.index_add(0, idx, y.to(out.dtype))
         return out
 
 
@@ -423,7 +434,7 @@ class SMoDP(nn.Module):
                 continue
             # The chunk's experts run on all H tokens of the samples that chose them.
             y = expert(xn.index_select(0, rows)) * g.index_select(0, rows)[:, None, e:e + 1]
-            out = out.index_add(0, rows, y)
+            out = out.index_add(0, rows, y.to(out.dtype))
         return out
 
     def denormalize(self, x):
