@@ -67,7 +67,7 @@ def main():
         if r.returncode != 0:
             print(r.stderr)
             return 1
-        logs = [json.loads(l) for l in r.stdout.splitlines() if l.startswith("{")]
+        logs = [json.loads(l) for l in r.stdout.splitlines() if l.startswith("{\"step")]
         assert [l["step"] for l in logs] == [0, 1, 2, 3], logs
         assert all(np.isfinite(l["loss"]) and l["loss"] > 0 for l in logs), logs
         assert all(l["inter"] > 0 and l["intra"] > 0 for l in logs), "contrastive terms inactive"

@@ -13,13 +13,18 @@ data/demo_i/actions, problem_info JSON (attribute of data/, or a dataset) with
 language_instruction. Annotations: {"<file stem>/demo_<i>": {"task_skill_count": n,
 "skill_details": [{"skill_number", "temporal_boundary": [start_s, end_s], "description"}]}}
 at --control-hz (20). Goals and skills use the built-in lexical encoder.
+
+--data-mode stream (default) reads samples from the files in DataLoader workers, so a rank's
+memory does not grow with the data; --data-mode memory loads every frame into every rank
+first (the same batches, for small data and as the reference).
 """
 
 import argparse
-import glob
+import contextlib
 import json
 import math
 import os
+import resource
 import sys
 import time
 
@@ -28,143 +33,10 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 import torch.distributed as dist  # noqa: E402
-import torch.nn.functional as F  # noqa: E402
 from torch.nn.parallel import DistributedDataParallel as DDP  # noqa: E402
 
-from smodp_torch import checkpoint, config, diffusion, losses, model as model_mod, text  # noqa: E402
+from smodp_torch import checkpoint, config, data, diffusion, losses, model as model_mod  # noqa: E402
 
-VIEWS = ("agentview_rgb", "eye_in_hand_rgb")
-
-
-# ---- data --------------------------------------------------------------------------------
-
-def data_files(paths):
-    out = []
-    for p in paths:
-        if os.path.isdir(p):
-            out += sorted(glob.glob(os.path.join(p, "*.hdf5")) + glob.glob(os.path.join(p, "*.h5")))
-        else:
-            out.append(p)
-    if not out:
-        raise SystemExit("train_ddp: no HDF5 files given")
-    return out
-
-
-def instruction(f):
-    raw = f["data"].attrs.get("problem_info")
-    if raw is None and "problem_info" in f:
-        raw = f["problem_info"][()]
-    if raw is None:
-        return ""
-    if isinstance(raw, bytes):
-        raw = raw.decode()
-    try:
-        return json.loads(raw).get("language_instruction", "")
-    except (ValueError, AttributeError):
-        return ""
-
-
-def skill_at(ann, t_seconds, fallback):
-    if not ann:
-        return fallback
-    best = None
-    for s in ann.get("skill_details", []):
-        a, b = s["temporal_boundary"]
-        if a <= t_seconds <= b:
-            return s["description"]
-        d = min(abs(t_seconds - a), abs(t_seconds - b))
-        if best is None or d < best[0]:
-            best = (d, s["description"])
-    return best[1] if best else fallback
-
-
-class Demos:
-    """Every demo in memory (images resized to the model's resolution), one sample per step."""
-
-    def __init__(self, cfg, files, annotations, hz):
-        import h5py
-        self.cfg = cfg
-        self.demos = []  # dicts: images [N, T, S, S, 3] uint8, proprio, actions, goal, skills
-        self.index = []  # (demo, t)
-        for path in files:
-            stem = os.path.splitext(os.path.basename(path))[0]
-            with h5py.File(path, "r") as f:
-                instr = instruction(f)
-                goal = text.lexical_embedding(instr or stem, cfg.text_dim)
-                names = sorted(f["data"].keys(), key=lambda k: int(k.split("_")[-1]))
-                for name in names:
-                    g = f["data"][name]
-                    views = []
-                    for v in VIEWS[:cfg.n_views]:
-                        im = torch.from_numpy(np.asarray(g["obs"][v]))  # [T, h, w, 3]
-                        if im.shape[1] != cfg.image_size or im.shape[2] != cfg.image_size:
-                            im = F.interpolate(im.permute(0, 3, 1, 2).float(),
-                                               size=(cfg.image_size, cfg.image_size),
-                                               mode="bilinear", align_corners=False)
-                            im = im.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
-                        views.append(im.numpy())
-                    if len(views) < cfg.n_views:
-                        raise SystemExit(f"{path}:{name}: the config needs {cfg.n_views} views")
-                    proprio = np.concatenate([np.asarray(g["obs"]["joint_states"]),
-                                              np.asarray(g["obs"]["gripper_states"])], 1)
-                    if proprio.shape[1] != cfg.proprio_dim:
-                        raise SystemExit(f"{path}:{name}: proprio has {proprio.shape[1]} values "
-                                         f"(joint + gripper), the config needs {cfg.proprio_dim}")
-                    actions = np.asarray(g["actions"], dtype=np.float32)
-                    if actions.shape[1] != cfg.action_dim:
-                        raise SystemExit(f"{path}:{name}: actions have {actions.shape[1]} dims, "
-                                         f"the config needs {cfg.action_dim}")
-                    ann = annotations.get(f"{stem}/{name}")
-                    T = actions.shape[0]
-                    labels = [skill_at(ann, t / hz, instr) for t in range(T)]
-                    table = {s: text.lexical_embedding(s, cfg.text_dim) for s in set(labels)}
-                    d = len(self.demos)
-                    self.demos.append({"images": np.stack(views), "proprio": proprio.astype(np.float32),
-                                       "actions": actions, "goal": goal,
-                                       "skills": np.stack([table[s] for s in labels])})
-                    self.index += [(d, t) for t in range(T)]
-        self._stats()
-
-    def _stats(self):
-        px = np.concatenate([d["images"][:, ::4].reshape(-1, 3) for d in self.demos]) / 255.0
-        pr = np.concatenate([d["proprio"] for d in self.demos])
-        ac = np.concatenate([d["actions"] for d in self.demos])
-        self.stats = {"image_mean": px.mean(0), "image_std": np.maximum(px.std(0), 1e-3),
-                      "proprio_mean": pr.mean(0),
-                      "proprio_std": np.maximum(pr.std(0), model_mod.KPROPRIO_STD_FLOOR),
-                      "action_min": ac.min(0), "action_max": ac.max(0)}
-
-    def batch(self, idx, gen):
-        cfg = self.cfg
-        H, Nf = cfg.horizon, cfg.n_frames
-        lo = torch.from_numpy(self.stats["action_min"]).float()
-        hi = torch.from_numpy(self.stats["action_max"]).float()
-        imgs, prop, goal, x0, skill = [], [], [], [], []
-        for i in idx:
-            d, t = self.index[i]
-            demo = self.demos[d]
-            T = demo["actions"].shape[0]
-            frames = [max(t - (Nf - 1 - k), 0) for k in range(Nf)]  # oldest first
-            imgs.append(demo["images"][:, frames].reshape(-1, cfg.image_size, cfg.image_size, 3))
-            prop.append(demo["proprio"][t])
-            goal.append(demo["goal"])
-            steps = [min(t + k, T - 1) for k in range(H)]  # the last action repeats at the end
-            x0.append(demo["actions"][steps])
-            skill.append(demo["skills"][t])
-        a = torch.from_numpy(np.stack(x0))
-        rng = hi - lo
-        x0n = torch.where(rng < model_mod.KMIN_ACTION_RANGE, a - 0.5 * (lo + hi),
-                          2 * (a - lo) / torch.where(rng > 0, rng, torch.ones_like(rng)) - 1)
-        B = len(idx)
-        return {"images": torch.from_numpy(np.stack(imgs)).float(),
-                "proprio": torch.from_numpy(np.stack(prop)),
-                "goal": torch.from_numpy(np.stack(goal)), "x0": x0n,
-                "eps": torch.randn(B, H, cfg.action_dim, generator=gen),
-                "t": torch.randint(0, cfg.train_steps, (B,), generator=gen),
-                "skill": torch.from_numpy(np.stack(skill))}
-
-
-# ---- training -----------------------------------------------------------------------------
 
 def lr_at(step, args):
     if step < args.warmup:
@@ -173,12 +45,48 @@ def lr_at(step, args):
     return args.min_lr_ratio + (1 - args.min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * p))
 
 
+def use_bf16(args, device):
+    if args.precision == "fp32":
+        return False
+    if args.precision == "bf16":
+        return True
+    # auto: bf16 only where the GPU computes it natively; CPUs train in float32.
+    return device.type == "cuda" and torch.cuda.is_bf16_supported()
+
+
+def as_float(out):
+    """The forward's outputs in float32, so the losses (softmaxes over batch similarities,
+    squared errors) are not computed in bf16."""
+    def f(x):
+        return x.float() if torch.is_tensor(x) and x.is_floating_point() else x
+    return {k: [f(x) for x in v] if isinstance(v, list) else f(v) for k, v in out.items()}
+
+
+def state_path(args):
+    return args.state or args.out + ".state.pt"
+
+
+def save_state(path, step, m, opt, sched, ema, args, world):
+    """Written by rank 0 only: weights, moments and EMA are identical on every rank, and
+    nothing in it depends on the world size (the sampler's state is the step)."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    torch.save({"step": step, "model": m.state_dict(), "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(), "ema": {k: v.cpu() for k, v in ema.items()},
+                "seed": args.seed, "micro_batch_global": args.batch * world,
+                "accum": args.accum, "world": world, "config": args.config}, tmp)
+    os.replace(tmp, path)
+
+
+def rss_mb(who=resource.RUSAGE_SELF):
+    return round(resource.getrusage(who).ru_maxrss / 1024, 1)  # ru_maxrss is in KiB
+
+
 def worker(rank, world, args):
     if args.spawn:
         dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{args.port}",
                                 rank=rank, world_size=world)
     else:
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo",
+        dist.init_process_group("nccl" if torch.cuda.is_available() and not args.cpu else "gloo",
                                 init_method="env://")
         rank, world = dist.get_rank(), dist.get_world_size()
     cuda = torch.cuda.is_available() and not args.cpu
@@ -187,21 +95,66 @@ def worker(rank, world, args):
     if cuda:
         torch.cuda.set_device(device)
     torch.set_num_threads(args.threads)
+    bf16 = use_bf16(args, device)
+
+    def log(msg):
+        if rank == 0:
+            print(f"train_ddp: {msg}", flush=True)
 
     cfg = config.load(args.config)
     annotations = {}
     if args.annotations:
         with open(args.annotations) as f:
             annotations = json.load(f)
-    data = Demos(cfg, data_files(args.data), annotations, args.control_hz)
+    files = data.data_files(args.data)
+    try:
+        # Rank 0 scans and writes the caches; the others then read them instead of
+        # scanning the same files at the same time.
+        if rank == 0:
+            index = data.Index(cfg, files, annotations, args.control_hz, log)
+        dist.barrier()
+        if rank != 0:
+            index = data.Index(cfg, files, annotations, args.control_hz)
+    except data.DataError as e:
+        raise SystemExit(f"train_ddp: {e}") from None
+    log(f"{len(index)} samples in {len(index.demos)} demos of {len(files)} files")
+
+    state = None
+    if args.resume and os.path.exists(state_path(args)):
+        state = torch.load(state_path(args), map_location="cpu")
+        if state["seed"] != args.seed:
+            raise SystemExit(f"train_ddp: {state_path(args)} was trained with --seed "
+                             f"{state['seed']}, not {args.seed}")
+        if state["micro_batch_global"] * state["accum"] != args.batch * world * args.accum:
+            log("resuming with another global batch: the data order is not the one an "
+                "uninterrupted run would have seen")
+        log(f"resuming at step {state['step']} (saved by {state['world']} processes)")
+    start = state["step"] if state else 0
+    end = min(args.steps, args.until) if args.until else args.steps
+
+    stats = index.stats
+    if args.data_mode == "memory":
+        ds, workers = data.MemoryDataset(index), 0
+    else:
+        ds, workers = data.StreamDataset(index), args.workers
+    sampler = data.ShardedBatches(len(index), args.batch, world, rank, args.seed,
+                                  start * args.accum, max(0, end - start) * args.accum)
+    loader = torch.utils.data.DataLoader(
+        ds, batch_sampler=sampler, num_workers=workers, pin_memory=cuda,
+        prefetch_factor=args.prefetch if workers else 2)
+    # Workers fork here, before the model and optimiser exist, so they carry no copy of them.
+    batches = iter(loader)
 
     m = model_mod.SMoDP(cfg)
     if args.init:
         m.load_tensors(checkpoint.read(args.init, cfg)[1])
     else:
         m.load_tensors({k: torch.from_numpy(v) for k, v in checkpoint.init_tensors(cfg, args.seed).items()})
-    for k, v in data.stats.items():  # the statistics of this data set
+    for k, v in stats.items():  # the statistics of this data set
         getattr(m.norm, k).copy_(torch.from_numpy(np.asarray(v, dtype=np.float32)))
+    if state:
+        m.load_state_dict(state["model"])
+        stats = {k: getattr(m.norm, k).numpy() for k in stats}
     m.to(device)
     ddp = DDP(m, device_ids=[local] if cuda else None, find_unused_parameters=True)
 
@@ -213,18 +166,44 @@ def worker(rank, world, args):
                             betas=(0.9, 0.95))
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_at(s, args))
     ema = {n: p.detach().clone() for n, p in m.trainable()}
-    gen = torch.Generator().manual_seed(args.seed * 1000 + rank)
-    n = len(data.index)
+    if state:
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        for k, v in state["ema"].items():
+            ema[k].copy_(v)
+        del state
+    ab_all = torch.from_numpy(diffusion.alphas_cumprod(cfg)).to(device)
+    log(f"{args.data_mode} data, {workers} loader workers per process, "
+        f"{'bf16 autocast' if bf16 else 'float32'} on {device.type}, global batch "
+        f"{args.batch} x {args.accum} x {world}")
+
     t0 = time.time()
-    for step in range(args.steps):
-        idx = torch.randint(0, n, (args.batch,), generator=gen).tolist()
-        b = {k: v.to(device) for k, v in data.batch(idx, gen).items()}
-        ab = torch.from_numpy(diffusion.alphas_cumprod(cfg)).to(device)[b["t"]]
-        x_t = ab.sqrt().float()[:, None, None] * b["x0"] + (1 - ab).sqrt().float()[:, None, None] * b["eps"]
-        out = ddp(b["images"], b["proprio"], b["goal"], x_t, b["t"])
-        total, terms = losses.total_loss(cfg, out, b["eps"], b["skill"])
+    t_log, wait_log, wait_all, steps_log = t0, 0.0, 0.0, 0
+    for step in range(start, end):
         opt.zero_grad(set_to_none=True)
-        total.backward()
+        sums = None
+        for micro in range(args.accum):
+            u = step * args.accum + micro
+            tw = time.time()
+            b = next(batches)
+            dt = time.time() - tw
+            wait_log += dt
+            wait_all += dt
+            eps, t = data.step_noise(cfg, args.seed, u, args.batch, world, rank)
+            images = b["images"].to(device, non_blocking=True).float()
+            x0 = data.normalize_actions(b["actions"], stats).to(device)
+            eps, t = eps.to(device), t.to(device)
+            ab = ab_all[t]
+            x_t = ab.sqrt().float()[:, None, None] * x0 + (1 - ab).sqrt().float()[:, None, None] * eps
+            # Gradients are all-reduced once per update, on its last micro-batch.
+            sync = contextlib.nullcontext() if micro == args.accum - 1 else ddp.no_sync()
+            with sync:
+                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+                    out = ddp(images, b["proprio"].to(device), b["goal"].to(device), x_t, t)
+                total, terms = losses.total_loss(cfg, as_float(out), eps, b["skill"].to(device))
+                (total / args.accum).backward()
+            vals = {"loss": float(total), **{k: float(v) for k, v in terms.items()}}
+            sums = vals if sums is None else {k: sums[k] + vals[k] for k in vals}
         torch.nn.utils.clip_grad_norm_(m.parameters(), args.clip)
         opt.step()
         sched.step()
@@ -232,12 +211,31 @@ def worker(rank, world, args):
             decay_ema = min(args.ema, (1 + step) / (10 + step))
             for name, p in m.trainable():
                 ema[name].mul_(decay_ema).add_(p.detach(), alpha=1 - decay_ema)
+        steps_log += 1
         if rank == 0 and (step % args.log_every == 0 or step == args.steps - 1):
-            t = {k: round(float(v), 5) for k, v in terms.items()}
-            print(json.dumps({"step": step, "loss": round(float(total), 5), **t,
-                              "lr": sched.get_last_lr()[0], "s": round(time.time() - t0, 2)}),
-                  flush=True)
+            now = time.time()
+            rec = {"step": step, **{k: round(v / args.accum, 5) for k, v in sums.items()},
+                   "lr": sched.get_last_lr()[0], "s": round(now - t0, 2),
+                   "samples_per_s": round(steps_log * args.accum * args.batch * world
+                                          / max(now - t_log, 1e-9), 1),
+                   "data_wait": round(wait_log / max(now - t_log, 1e-9), 3)}
+            print(json.dumps(rec), flush=True)
+            t_log, wait_log, steps_log = now, 0.0, 0
+        if args.save_every and (step + 1) % args.save_every == 0 and step + 1 < end:
+            if rank == 0:
+                save_state(state_path(args), step + 1, m, opt, sched, ema, args, world)
+            dist.barrier()
+    elapsed = time.time() - t0
+    del batches  # joins the workers, so RUSAGE_CHILDREN covers them
+    summary = {"rank": rank, "rss_peak_mb": rss_mb(),
+               "worker_rss_peak_mb": rss_mb(resource.RUSAGE_CHILDREN) if workers else 0.0,
+               "data_wait": round(wait_all / max(elapsed, 1e-9), 3),
+               "samples_per_s": round(max(0, end - start) * args.accum * args.batch * world
+                                      / max(elapsed, 1e-9), 1)}
+    print(json.dumps({"summary": summary}), flush=True)
     if rank == 0:
+        save_state(state_path(args), max(start, end), m, opt, sched, ema, args, world)
+    if rank == 0 and end == args.steps:
         export = model_mod.SMoDP(cfg)
         export.load_state_dict(m.state_dict())
         with torch.no_grad():
@@ -246,21 +244,35 @@ def worker(rank, world, args):
                 params[name].copy_(v.cpu())
         checkpoint.save_model(export.cpu().float(), args.out, {
             "smodp.trainer": "torch-ddp", "smodp.steps": str(args.steps),
-            "smodp.world_size": str(world), "smodp.weights": f"ema {args.ema}"})
+            "smodp.world_size": str(world), "smodp.weights": f"ema {args.ema}",
+            "smodp.precision": "bf16-autocast" if bf16 else "float32"})
         print(f"train_ddp: wrote {args.out}", flush=True)
     dist.barrier()
     dist.destroy_process_group()
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[1])
     ap.add_argument("--data", nargs="+", required=True, help="HDF5 files or directories")
     ap.add_argument("--annotations", help="skill annotations JSON")
     ap.add_argument("--config", default="tiny")
     ap.add_argument("--init", help="start from this checkpoint (fine-tuning)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--batch", type=int, default=64, help="per process")
+    ap.add_argument("--batch", type=int, default=64, help="per process and micro-batch")
+    ap.add_argument("--accum", type=int, default=1,
+                    help="micro-batches per update (effective batch = batch x accum x processes)")
+    ap.add_argument("--data-mode", choices=("stream", "memory"), default="stream")
+    ap.add_argument("--workers", type=int, default=2, help="DataLoader workers per process (stream)")
+    ap.add_argument("--prefetch", type=int, default=2, help="batches each worker keeps ready")
+    ap.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+                    help="auto: bf16 autocast on GPUs that support it, float32 otherwise")
+    ap.add_argument("--save-every", type=int, default=0, help="training state every N steps")
+    ap.add_argument("--state", help="training state file (default OUT.state.pt)")
+    ap.add_argument("--resume", action="store_true", help="continue from the training state")
+    ap.add_argument("--until", type=int, default=0,
+                    help="stop after this step with the state saved (a slice of the schedule, "
+                         "for jobs with a time limit); no export until the last step")
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--min-lr-ratio", type=float, default=0.1)
     ap.add_argument("--warmup", type=int, default=100)
@@ -275,6 +287,8 @@ def main(argv=None):
     ap.add_argument("--spawn", type=int, default=0, help="start N local processes (gloo)")
     ap.add_argument("--port", type=int, default=29531)
     args = ap.parse_args(argv)
+    if args.accum < 1 or args.batch < 1 or args.steps < 1:
+        ap.error("--steps, --batch and --accum must be positive")
     args.warmup = max(1, min(args.warmup, args.steps))
     if args.spawn:
         torch.multiprocessing.spawn(worker, args=(args.spawn, args), nprocs=args.spawn, join=True)
