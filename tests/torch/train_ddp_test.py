@@ -79,6 +79,21 @@ def main():
         init = checkpoint.init_tensors(m.cfg, 0)
         moved = sum(float(np.abs(init[n] - p.detach().numpy()).max()) > 0 for n, p in m.trainable())
         assert moved > len(m.trainable()) // 2, f"only {moved} tensors changed"
+        # The rank-0 training state of the 2-process run resumes in one process (env://,
+        # as torchrun starts it) and continues the schedule at step 4.
+        env = dict(os.environ, MASTER_ADDR="127.0.0.1", MASTER_PORT=str(free_port()),
+                   RANK="0", WORLD_SIZE="1", LOCAL_RANK="0")
+        i = cmd.index("--steps")
+        more = cmd[:2] + cmd[6:i] + ["--steps", "6", "--batch", "12"] + cmd[i + 4:] + ["--resume", "--cpu"]
+        r = subprocess.run(more, capture_output=True, text=True, timeout=240, env=env)
+        print(r.stdout)
+        if r.returncode != 0:
+            print(r.stderr)
+            return 1
+        assert "resuming at step 4 (saved by 2 processes)" in r.stdout, r.stdout
+        steps = [json.loads(l)["step"] for l in r.stdout.splitlines() if l.startswith('{"step')]
+        assert steps == [4, 5], steps
+        assert checkpoint.load_model(out)[1]["smodp.world_size"] == "1"
         if not smodp or not os.path.exists(smodp):
             print("SKIP (convert part): no smodp binary given")
             return 0

@@ -257,7 +257,7 @@ def main(argv=None):
     ap.add_argument("--annotations", help="skill annotations JSON")
     ap.add_argument("--config", default="tiny")
     ap.add_argument("--init", help="start from this checkpoint (fine-tuning)")
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--out", required="--index-only" not in (argv or sys.argv))
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--batch", type=int, default=64, help="per process and micro-batch")
     ap.add_argument("--accum", type=int, default=1,
@@ -270,6 +270,8 @@ def main(argv=None):
     ap.add_argument("--save-every", type=int, default=0, help="training state every N steps")
     ap.add_argument("--state", help="training state file (default OUT.state.pt)")
     ap.add_argument("--resume", action="store_true", help="continue from the training state")
+    ap.add_argument("--index-only", action="store_true",
+                    help="build and validate the index and statistics caches, then exit")
     ap.add_argument("--until", type=int, default=0,
                     help="stop after this step with the state saved (a slice of the schedule, "
                          "for jobs with a time limit); no export until the last step")
@@ -290,6 +292,21 @@ def main(argv=None):
     if args.accum < 1 or args.batch < 1 or args.steps < 1:
         ap.error("--steps, --batch and --accum must be positive")
     args.warmup = max(1, min(args.warmup, args.steps))
+    if args.index_only:
+        # Builds the caches in one process (e.g. on a login node before the job), so the
+        # ranks of the job start from them.
+        annotations = {}
+        if args.annotations:
+            with open(args.annotations) as f:
+                annotations = json.load(f)
+        try:
+            ix = data.Index(config.load(args.config), data.data_files(args.data), annotations,
+                            args.control_hz, lambda m: print(f"train_ddp: {m}", flush=True))
+        except data.DataError as e:
+            raise SystemExit(f"train_ddp: {e}") from None
+        print(json.dumps({"samples": len(ix), "demos": len(ix.demos), "files": len(ix.files),
+                          "skills": len(ix.labels)}))
+        return 0
     if args.spawn:
         torch.multiprocessing.spawn(worker, args=(args.spawn, args), nprocs=args.spawn, join=True)
     else:
