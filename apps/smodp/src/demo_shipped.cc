@@ -118,7 +118,7 @@ std::string collect_ood(const ShippedOptions& o, const std::vector<int>& tasks,
 }
 
 struct Transfer {
-  int64_t steps = 0, trainable = 0, total = 0;
+  int64_t start = 0, steps = 0, trainable = 0, total = 0;
   double seconds = 0, diffusion = 0;
   bool reused = false;
 };
@@ -157,14 +157,15 @@ Transfer train_transfer(const ShippedOptions& o, const std::string& base_dir,
   to.time_limit_s = o.transfer_minutes * 60.0;
   const auto r = trainer::train(to);
   t.steps = r.end_step;
+  t.start = r.start_step;
   t.seconds = r.seconds;
   t.diffusion = r.last.diff;
   t.trainable = r.trainable_parameters;
   t.total = r.total_parameters;
   std::printf(
-      "  %lld steps in %.0f s, %lld of %lld parameters trained (%.1f %%), diffusion "
-      "loss %.4f\n",
-      static_cast<long long>(t.steps), t.seconds, static_cast<long long>(t.trainable),
+      "  steps %lld -> %lld in %.0f s, %lld of %lld parameters trained (%.1f %%), "
+      "diffusion loss %.4f\n",
+      static_cast<long long>(t.start), static_cast<long long>(t.steps), t.seconds, static_cast<long long>(t.trainable),
       static_cast<long long>(t.total), 100.0 * t.trainable / std::max<int64_t>(1, t.total),
       t.diffusion);
   mark_done(run, r.completed ? stamp : "partial " + stamp);
