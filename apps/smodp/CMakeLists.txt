@@ -8,7 +8,8 @@ find_package(nlohmann_json REQUIRED)
 # simulator; each is compiled in when its library is part of the build.
 if(SMODP_WITH_OPENCV)
   add_library(smodp_profile STATIC profile/session.cc profile/report.cc profile/trace.cc
-                                   profile/pictures.cc profile/sources.cc profile/output.cc)
+                                   profile/pictures.cc profile/sources.cc profile/output.cc
+                                   profile/specialisation.cc)
   target_include_directories(smodp_profile PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/profile)
   target_link_libraries(smodp_profile PUBLIC smodp_runtime nlohmann_json::nlohmann_json
                                       PRIVATE smodp::opencv)

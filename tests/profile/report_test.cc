@@ -205,5 +205,44 @@ TEST(Report, PearsonOfKnownSeries) {
   EXPECT_EQ(pearson({1}, {2}), 0.0);
 }
 
+ChunkRecord routed(const std::string& skill, std::vector<int32_t> experts) {
+  ChunkRecord r;
+  r.annotated = skill;
+  r.experts = std::move(experts);
+  return r;
+}
+
+// Specialisation measures on routings whose answer is known: layer 0 routes by skill exactly,
+// layer 1 always to the same pair, layer 2 by verb only.
+TEST(Report, SpecialisationOfKnownRoutings) {
+  std::vector<ChunkRecord> recs;
+  for (int rep = 0; rep < 5; ++rep) {
+    recs.push_back(routed("pick up red cube", {0, 1, 2, 3, 0, 1}));
+    recs.push_back(routed("pick up blue cube", {1, 2, 2, 3, 0, 1}));
+    recs.push_back(routed("place red cube", {2, 3, 2, 3, 2, 3}));
+    recs.push_back(routed("place blue cube", {0, 3, 2, 3, 2, 3}));
+  }
+  recs.push_back(routed("", {0, 1, 0, 1, 0, 1}));  // unannotated: left out
+  const auto sp = specialisation_json(recs, 3, 2);
+  EXPECT_EQ(sp["chunks"].get<int>(), 20);
+  EXPECT_EQ(sp["skills"].get<int>(), 4);
+  EXPECT_EQ(sp["verbs"].get<int>(), 2);
+  const auto& l = sp["layers"];
+  ASSERT_EQ(l.size(), 3u);
+  EXPECT_EQ(l[0]["distinct_sets"].get<int>(), 4);
+  EXPECT_NEAR(l[0]["set_entropy_bits"].get<double>(), 2.0, 1e-12);
+  EXPECT_NEAR(l[0]["nmi_skill"].get<double>(), 1.0, 1e-12);
+  EXPECT_NEAR(l[0]["nmi_verb"].get<double>(), std::sqrt(1.0 / 2.0), 1e-12);  // I=1, H=2 and 1
+  EXPECT_EQ(l[1]["distinct_sets"].get<int>(), 1);
+  EXPECT_EQ(l[1]["set_entropy_bits"].get<double>(), 0.0);
+  EXPECT_EQ(l[1]["top_expert_share"].get<double>(), 1.0);
+  EXPECT_EQ(l[1]["nmi_skill"].get<double>(), 0.0);
+  EXPECT_NEAR(l[2]["nmi_verb"].get<double>(), 1.0, 1e-12);
+  EXPECT_NEAR(l[2]["nmi_skill"].get<double>(), std::sqrt(1.0 / 2.0), 1e-12);
+  EXPECT_EQ(skill_verb("pick up red cube"), "pick up");
+  EXPECT_EQ(skill_verb("approach the bowl"), "approach");
+  EXPECT_EQ(skill_verb("place"), "place");
+}
+
 }  // namespace
 }  // namespace smodp::profile

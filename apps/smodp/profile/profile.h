@@ -101,6 +101,15 @@ bool draw_expert_latency(const nlohmann::ordered_json& report, const std::string
 nlohmann::ordered_json write_report_files(Session& s, const std::string& dir,
                                           std::vector<std::string>* pictures);
 
+// Specialisation of the action chunk's routing over the chunks with an annotated skill, per
+// layer: distinct expert sets, entropy of the set (bits), the most common expert's share of
+// chunks, and the normalised mutual information I/sqrt(H H) of the set with the skill label
+// and with its verb (skill_verb).
+nlohmann::ordered_json specialisation_json(const std::vector<ChunkRecord>& records, int n_layers,
+                                           int top_k);
+// The verb of a skill label: its first word, or two for "pick up" / "put down".
+std::string skill_verb(const std::string& label);
+
 // Pearson correlation of two equally long series; 0 when either is constant or n < 2.
 double pearson(const std::vector<double>& a, const std::vector<double>& b);
 

@@ -327,6 +327,7 @@ ordered_json build_report(const Session& s, const std::vector<int64_t>& hw) {
     }
   routing["similarity"] = {
       {"pairs", pairs}, {"pearson", pearson(lab, use)}, {"n_pairs", lab.size()}};
+  routing["specialisation"] = specialisation_json(s.records(), L, K);
   r["routing"] = routing;
   return r;
 }
@@ -382,6 +383,18 @@ std::string report_text(const ordered_json& r) {
     add(", predicted-skill accuracy %.1f%%", 100 * rt["skill_accuracy"].get<double>());
   add("; label vs usage similarity: Pearson %.3f over %zu pairs\n",
       rt["similarity"]["pearson"].get<double>(), rt["similarity"]["n_pairs"].get<size_t>());
+  const auto& sp = rt["specialisation"];
+  if (sp["chunks"].get<int>() > 0) {
+    add("specialisation of the action chunk's routing over %d annotated chunks (%zu skills, %zu "
+        "verbs):\n",
+        sp["chunks"].get<int>(), sp["skills"].get<size_t>(), sp["verbs"].get<size_t>());
+    add("  layer  sets  entropy bits  top expert share  NMI skill  NMI verb\n");
+    for (const auto& l : sp["layers"])
+      add("  %-5d %5zu  %12.3f  %16.3f  %9.3f  %8.3f\n", l["layer"].get<int>(),
+          l["distinct_sets"].get<size_t>(), l["set_entropy_bits"].get<double>(),
+          l["top_expert_share"].get<double>(), l["nmi_skill"].get<double>(),
+          l["nmi_verb"].get<double>());
+  }
   return out;
 }
 
