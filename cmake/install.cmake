@@ -9,7 +9,7 @@ set(SMODP_CMAKE_INSTALL_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/smodp)
 
 # Namespaced names: smodp::runtime, smodp::sdk, smodp::c, smodp::dds, ...
 set(SMODP_EXPORTED smodp_models_core:models_core smodp_kernels:kernels smodp_runtime:runtime
-                   smodp_sdk:sdk smodp_c:c smodp_preprocess:preprocess smodp_dds:dds)
+                   smodp_exec:exec smodp_sdk:sdk smodp_c:c smodp_preprocess:preprocess smodp_dds:dds)
 set(SMODP_EXPORTED_TARGETS "")
 foreach(pair ${SMODP_EXPORTED})
   string(REPLACE ":" ";" pair ${pair})
@@ -36,7 +36,8 @@ install(TARGETS ${SMODP_EXPORTED_TARGETS} EXPORT smodpTargets
 # headers include). The trainer's and converter's headers are not part of the SDK.
 install(FILES sdk/include/smodp/smodp.h ${SMODP_GENERATED_INCLUDE_DIR}/smodp/version.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp COMPONENT dev)
-install(FILES sdk/include/smodp/sdk/policy_runner.h
+install(FILES sdk/include/smodp/sdk/policy_runner.h sdk/include/smodp/sdk/action_scheduler.h
+              sdk/include/smodp/sdk/action_limits.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp/sdk COMPONENT dev)
 if(TARGET smodp_preprocess)
   install(FILES sdk/include/smodp/sdk/preprocess.h
