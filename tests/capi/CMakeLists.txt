@@ -4,6 +4,12 @@ if(TARGET smodp_c)
   add_test(NAME smodp_capi_exports
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/check_exports.sh $<TARGET_FILE:smodp_c>
                    ${CMAKE_NM} ${CMAKE_READELF})
+  # Limits and scheduler through the C API: no model needed.
+  add_executable(smodp_capi_exec_test capi_exec_test.c)
+  set_source_files_properties(capi_exec_test.c PROPERTIES LANGUAGE C)
+  target_link_libraries(smodp_capi_exec_test PRIVATE smodp_c m)
+  set_target_properties(smodp_capi_exec_test PROPERTIES LINKER_LANGUAGE CXX C_STANDARD 11)
+  add_test(NAME smodp_capi_exec_test COMMAND smodp_capi_exec_test)
 endif()
 if(TARGET smodp_c AND TARGET smodp)
   add_executable(smodp_capi_test capi_test.c)

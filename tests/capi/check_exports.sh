@@ -13,7 +13,8 @@ if [ -n "$bad" ]; then
   exit 1
 fi
 for f in smodp_version smodp_options_init smodp_observation_init smodp_arena_bytes smodp_open \
-         smodp_info smodp_act smodp_reset smodp_last_error smodp_status_string smodp_close; do
+         smodp_info smodp_act smodp_reset smodp_last_error smodp_status_string smodp_close \
+         smodp_limits_create smodp_limits_apply smodp_scheduler_create smodp_scheduler_tick; do
   printf '%s\n' "$syms" | grep -qx "$f" || { echo "missing export $f"; exit 1; }
 done
 "$readelf" -d "$lib" | grep -q 'SONAME.*\[libsmodp\.so\.[0-9]*\]' || { echo "no SONAME"; exit 1; }

@@ -136,6 +136,111 @@ SMODP_API const char* smodp_status_string(smodp_status status);
 
 SMODP_API void smodp_close(smodp_policy* policy); /* NULL is fine */
 
+/* ---- Executing chunks on the robot: safety limits and the action scheduler ----
+ * Neither needs a policy handle: a controller links them to execute the chunks a node
+ * publishes. Both allocate only in *_create. Creation errors: smodp_last_error(NULL). */
+
+typedef struct smodp_limits smodp_limits; /* opaque */
+
+typedef enum smodp_limit_result {
+  SMODP_LIMIT_PASSED = 0,  /* unchanged */
+  SMODP_LIMIT_CLIPPED = 1, /* bounded or rate-limited in at least one dimension */
+  SMODP_LIMIT_HOLD = 2     /* the input had a NaN or Inf: the output is the hold action */
+} smodp_limit_result;
+
+/* Arrays hold action_dim values, or are NULL. The hold action (no usable input): hold_value
+ * (NULL: zeros), except the n_hold_keep_last dimensions listed in hold_keep_last, which keep
+ * their last output (a gripper command; every dimension for absolute position actions). */
+typedef struct smodp_limits_options {
+  size_t struct_size; /* sizeof(smodp_limits_options); set by smodp_limits_options_init */
+  int action_dim;
+  const float* min;      /* NULL: no lower bound */
+  const float* max;      /* NULL: no upper bound */
+  const float* max_step; /* largest change per step; NULL or a value <= 0: no rate limit */
+  const float* hold_value;
+  const int* hold_keep_last;
+  int n_hold_keep_last;
+} smodp_limits_options;
+
+typedef struct smodp_limits_stats {
+  size_t struct_size; /* sizeof(smodp_limits_stats); set by smodp_limits_stats_init */
+  uint64_t actions, clipped, clipped_bounds, clipped_rate, nonfinite, holds;
+} smodp_limits_stats;
+
+SMODP_API void smodp_limits_options_init(smodp_limits_options* options);
+SMODP_API void smodp_limits_stats_init(smodp_limits_stats* stats);
+SMODP_API smodp_status smodp_limits_create(const smodp_limits_options* options, smodp_limits** out);
+/* Limits action_dim floats from `in` into `out` (may be the same array); *result (may be
+ * NULL) is a smodp_limit_result. */
+SMODP_API smodp_status smodp_limits_apply(smodp_limits* limits, const float* in, float* out,
+                                          int* result);
+/* The next apply is rate-limited against `current` (the robot's command), or not at all when
+ * `current` is NULL (a new episode). */
+SMODP_API smodp_status smodp_limits_reset(smodp_limits* limits, const float* current);
+SMODP_API smodp_status smodp_limits_get_stats(const smodp_limits* limits, smodp_limits_stats* out);
+SMODP_API void smodp_limits_destroy(smodp_limits* limits); /* NULL is fine */
+
+typedef struct smodp_scheduler smodp_scheduler; /* opaque */
+
+typedef enum smodp_merge {
+  SMODP_MERGE_REPLACE = 0,
+  SMODP_MERGE_TEMPORAL_ENSEMBLE = 1, /* weights exp(-ensemble_k * i), i = 0 the oldest */
+  SMODP_MERGE_BLEND = 2              /* linear cross-fade over blend_steps ticks */
+} smodp_merge;
+
+typedef enum smodp_chunk_result {
+  SMODP_CHUNK_MERGED = 0,
+  SMODP_CHUNK_ALL_STALE = 1, /* every action meant for a tick already executed: dropped */
+  SMODP_CHUNK_REJECTED = 2   /* NaN/Inf or a horizon above max_horizon: dropped */
+} smodp_chunk_result;
+
+/* Times are nanoseconds of the clock that stamps observations. Action i of a chunk is meant
+ * for the control tick nearest observation_stamp + i * dt. */
+typedef struct smodp_scheduler_options {
+  size_t struct_size; /* sizeof(smodp_scheduler_options); set by smodp_scheduler_options_init */
+  int action_dim, max_horizon;
+  double dt;                /* control period, s (default 0.05) */
+  int threshold_actions;    /* request the next chunk when at most this many actions remain */
+  double threshold_seconds; /* the same in seconds; the larger applies */
+  int latency_aware;        /* nonzero (default): add the measured latency to the threshold */
+  double request_timeout;   /* s before an unanswered request may be repeated; 0: 4*H*dt */
+  int merge;                /* smodp_merge (default REPLACE) */
+  double ensemble_k;        /* default 0.01 */
+  int blend_steps;          /* default 3 */
+  const float* hold_value;  /* as in smodp_limits_options */
+  const int* hold_keep_last;
+  int n_hold_keep_last;
+} smodp_scheduler_options;
+
+typedef struct smodp_scheduler_stats {
+  size_t struct_size; /* sizeof(smodp_scheduler_stats); set by smodp_scheduler_stats_init */
+  uint64_t ticks, holds, requests, request_timeouts, chunks, stale_chunks, rejected_chunks,
+      stale_actions;
+  double latency_ms_last, latency_ms_smoothed;
+} smodp_scheduler_stats;
+
+SMODP_API void smodp_scheduler_options_init(smodp_scheduler_options* options);
+SMODP_API void smodp_scheduler_stats_init(smodp_scheduler_stats* stats);
+SMODP_API smodp_status smodp_scheduler_create(const smodp_scheduler_options* options,
+                                              smodp_scheduler** out);
+SMODP_API smodp_status smodp_scheduler_reset(smodp_scheduler* s, int64_t now_ns);
+/* *out_request = 1 when the caller should capture an observation and start an inference now
+ * (then call smodp_scheduler_on_request with its stamp). */
+SMODP_API smodp_status smodp_scheduler_should_request(smodp_scheduler* s, int64_t now_ns,
+                                                      int* out_request);
+SMODP_API smodp_status smodp_scheduler_on_request(smodp_scheduler* s, int64_t observation_stamp_ns);
+/* horizon rows of action_dim floats; *result (may be NULL) is a smodp_chunk_result. */
+SMODP_API smodp_status smodp_scheduler_add_chunk(smodp_scheduler* s, const float* actions,
+                                                 int horizon, int64_t observation_stamp_ns,
+                                                 int64_t now_ns, int* result);
+/* Writes the action of the tick nearest now_ns to out (action_dim floats); *held (may be
+ * NULL) is 1 when nothing was planned and out is the hold action. */
+SMODP_API smodp_status smodp_scheduler_tick(smodp_scheduler* s, int64_t now_ns, float* out,
+                                            int* held);
+SMODP_API smodp_status smodp_scheduler_get_stats(const smodp_scheduler* s,
+                                                 smodp_scheduler_stats* out);
+SMODP_API void smodp_scheduler_destroy(smodp_scheduler* s); /* NULL is fine */
+
 #ifdef __cplusplus
 }
 #endif

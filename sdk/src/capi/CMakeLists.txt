@@ -1,7 +1,7 @@
 # smodp_c: the C API (include/smodp/smodp.h) over PolicyRunner, as the shared library
 # libsmodp.so. Only smodp_* symbols are exported (hidden visibility, and a version script for
 # the static libraries linked in); the SONAME carries the major version.
-add_library(smodp_c SHARED capi.cc)
+add_library(smodp_c SHARED capi.cc capi_exec.cc)
 set_target_properties(smodp_c PROPERTIES
   OUTPUT_NAME smodp
   VERSION ${PROJECT_VERSION}

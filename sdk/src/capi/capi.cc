@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "capi_internal.h"
 #include "smodp/runtime/model_file.h"
 #include "smodp/sdk/policy_runner.h"
 #include "smodp/smodp.h"
@@ -28,6 +29,9 @@ struct smodp_policy {
 namespace {
 
 thread_local std::string g_open_error;
+
+using smodp::capi::read_versioned;
+using smodp::capi::write_versioned;
 
 smodp_status from_code(ErrorCode c) {
   switch (c) {
@@ -55,32 +59,16 @@ smodp_status from_code(ErrorCode c) {
   return SMODP_ERR_INTERNAL;
 }
 
-// A struct the caller passes in: the defaults, overwritten by the first struct_size bytes the
-// caller's header knew of. False for a struct_size too small to hold struct_size itself.
-template <typename T>
-bool read_versioned(const T* in, T* out) {
-  if (in->struct_size < sizeof(size_t)) return false;
-  std::memcpy(static_cast<void*>(out), in, std::min(in->struct_size, sizeof(T)));
-  out->struct_size = sizeof(T);
-  return true;
-}
-
-// A struct the library fills: only the first struct_size bytes the caller has room for.
-template <typename T>
-bool write_versioned(const T& full, T* out) {
-  const size_t n = out->struct_size;
-  if (n < sizeof(size_t)) return false;
-  std::memcpy(static_cast<void*>(out), &full, std::min(n, sizeof(T)));
-  out->struct_size = n;
-  return true;
-}
-
 smodp_status fail(smodp_policy* p, smodp_status s, const std::string& msg) {
   p->error = msg;
   return s;
 }
 
 }  // namespace
+
+std::string& smodp::capi::thread_error() {
+  return g_open_error;
+}
 
 extern "C" {
 
