@@ -8,7 +8,15 @@ if(TARGET smodp_dds AND TARGET smodp)
                  LIBS smodp_dds smodp_sdk smodp_models_io)
   target_compile_definitions(smodp_dds_node_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
   add_dependencies(smodp_dds_node_test smodp)
+  smodp_add_test(smodp_dds_limits_test node_limits_test.cc dds_harness.cc
+                 LIBS smodp_dds smodp_sdk smodp_models_io)
+  target_compile_definitions(smodp_dds_limits_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
+  add_dependencies(smodp_dds_limits_test smodp)
   if(TARGET smodp_sim_dds)
+    smodp_add_test(smodp_dds_realtime_test realtime_test.cc dds_harness.cc SERIAL
+                   LIBS smodp_sim_dds smodp_sim smodp_dds smodp_sdk smodp_models_io)
+    target_compile_definitions(smodp_dds_realtime_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
+    add_dependencies(smodp_dds_realtime_test smodp)
     smodp_add_test(smodp_dds_eval_test eval_test.cc dds_harness.cc SERIAL
                    LIBS smodp_sim_dds smodp_sim smodp_dds smodp_sdk smodp_models_io)
     target_compile_definitions(smodp_dds_eval_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")

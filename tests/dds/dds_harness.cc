@@ -240,9 +240,9 @@ bool FakeRobot::wait_heartbeat(const std::string& state, const std::string& reas
     dds::take_each<smodp_msgs_msg_dds__Heartbeat_>(hb_, [&](const auto& h) {
       const std::string name = h.state_name ? h.state_name : "";
       const std::string why = h.reason ? h.reason : "";
-      if (got || name != state || why.find(reason) == std::string::npos) return;
-      got = true;
-      if (out) *out = {h.state, name, why, h.task_id};
+      if (name != state || why.find(reason) == std::string::npos) return;
+      got = true;  // the newest matching one
+      if (out) *out = {h.state, name, why, h.task_id, h.clipped_actions};
     });
     return got;
   });

@@ -84,6 +84,7 @@ class FakeRobot {
     int state = -1;
     std::string state_name, reason;
     uint32_t task_id = 0;
+    uint64_t clipped_actions = 0;
   };
   // Waits for a heartbeat whose state name is `state` (and whose reason contains `reason`).
   bool wait_heartbeat(const std::string& state, const std::string& reason, double seconds,

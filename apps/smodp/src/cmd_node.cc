@@ -63,7 +63,7 @@ int run_node(int argc, char** argv) {
       "smodp node"};
   std::string model, config_path, task, kernel;
   int domain = -1;
-  double duration = 0;
+  double duration = 0, added_delay_ms = -1;
   bool verbose = false;
   int64_t seed = -1;
   app.add_option("--model,-m", model, ".smodp model file")->required()->check(CLI::ExistingFile);
@@ -73,6 +73,9 @@ int run_node(int argc, char** argv) {
   app.add_option("--task", task, "task to pursue before any task message arrives");
   app.add_option("--seed", seed, "chunk seed base for tasks given without a seed");
   app.add_option("--kernel", kernel, "auto, scalar, avx2, vnni or neon");
+  app.add_option("--added-delay-ms", added_delay_ms,
+                 "sleep this long after each inference (emulates slower compute; overrides the "
+                 "config's added_delay_ms)");
   app.add_option("--duration", duration, "stop after this many seconds (0: run until a signal)");
   app.add_flag("--verbose,-v", verbose, "log state changes and tasks to stderr");
   CLI11_PARSE(app, argc, argv);
@@ -84,6 +87,7 @@ int run_node(int argc, char** argv) {
     if (!task.empty()) cfg.default_task = task;
     if (seed >= 0) cfg.seed = static_cast<uint64_t>(seed);
     if (!kernel.empty()) cfg.kernel = kernel;
+    if (added_delay_ms >= 0) cfg.added_delay_ms = added_delay_ms;
     cfg.verbose = cfg.verbose || verbose;
     dds::PolicyNode node(model, cfg);
     node.start();
@@ -130,6 +134,38 @@ void add_robot_options(CLI::App& app, sim::DdsRobotOptions* r, sim::DdsEvalOptio
   app.add_flag("--verbose,-v", r->verbose, "log republished observations");
 }
 
+void add_realtime_options(CLI::App& app, sim::RealtimeOptions* r, std::string* merge) {
+  app.add_option("--rate", r->rate_hz,
+                 "run the controller in real time at this rate (Hz; needs --model): chunks are "
+                 "executed by the SDK's scheduler while the next is computed (0: lockstep)")
+      ->capture_default_str();
+  app.add_option("--merge", *merge, "with --rate: replace, temporal_ensemble or blend")
+      ->capture_default_str();
+  app.add_option("--ensemble-k", r->ensemble_k, "temporal_ensemble weight exp(-k * i)")
+      ->capture_default_str();
+  app.add_option("--blend-steps", r->blend_steps, "blend: ticks of the cross-fade")
+      ->capture_default_str();
+  app.add_option("--threshold", r->threshold_actions,
+                 "request the next chunk when this many actions remain (-1: horizon - n_exec)")
+      ->capture_default_str();
+}
+
+void print_realtime_summary(const sim::DdsEvalResult& r) {
+  double jerk = 0;
+  long steps = 0, idle = 0, stale = 0;
+  for (const auto& e : r.episodes) {
+    jerk += e.mean_sq_jerk;
+    steps += e.steps;
+    idle += e.no_action_steps;
+    stale += e.stale_chunks;
+  }
+  const double n = r.episodes.empty() ? 1.0 : static_cast<double>(r.episodes.size());
+  std::printf(
+      "real time %.1f Hz, %s: mean squared jerk %.1f m^2/s^6, %ld of %ld steps without "
+      "an action, %ld stale chunks\n",
+      r.realtime.rate_hz, sdk::to_string(r.realtime.merge), jerk / n, idle, steps, stale);
+}
+
 int print_dds_eval(const sim::DdsEvalResult& r, const std::string& json_out) {
   for (const auto& t : r.eval.tasks)
     std::printf("  %-58s %2d/%-2d\n", t.instruction.c_str(), t.successes, t.episodes);
@@ -138,6 +174,7 @@ int print_dds_eval(const sim::DdsEvalResult& r, const std::string& json_out) {
       "%.2f ms per chunk (median), %d seed mismatches\n",
       r.eval.success_rate, r.eval.successes, r.eval.episodes, r.eval.seconds, r.eval.act_ms_median,
       r.round_trip_ms_median, r.seed_mismatches);
+  if (r.realtime.rate_hz > 0) print_realtime_summary(r);
   if (!json_out.empty()) {
     std::ofstream f(json_out);
     f << r.to_json() << "\n";
@@ -172,7 +209,14 @@ int run_eval_via_dds(int argc, char** argv) {
   app.add_option("--json", json_out, "write the results as JSON");
   app.add_flag("--quiet", quiet, "no progress line");
   add_robot_options(app, &d.robot, &d);
+  std::string merge = "replace";
+  add_realtime_options(app, &d.robot.realtime, &merge);
   CLI11_PARSE(app, argc, argv);
+  if (!sdk::parse_merge_policy(merge, &d.robot.realtime.merge)) {
+    std::fprintf(stderr,
+                 "smodp eval: error: --merge must be replace, temporal_ensemble or blend\n");
+    return 1;
+  }
   o.progress = !quiet;
   try {
     return print_dds_eval(sim::evaluate_via_dds(o, d), json_out);

@@ -12,7 +12,8 @@ set(SMODP_IDL_FILES
 idlc_generate(TARGET smodp_dds_types FILES ${SMODP_IDL_FILES} INCLUDES ${SMODP_IDL_DIR}
               DEFAULT_EXTENSIBILITY final)
 
-add_library(smodp_dds STATIC participant.cc node_config.cc node.cc node_publish.cc)
+add_library(smodp_dds STATIC participant.cc node_config.cc node.cc node_publish.cc
+                             node_limits.cc)
 # Installed, the generated message headers live in include/smodp/dds/msgs and their code is
 # inside libsmodp_dds.a.
 target_include_directories(smodp_dds PUBLIC

@@ -68,6 +68,7 @@ PolicyNode::Impl::Impl(const std::string& path, const NodeConfig& c)
   in_ptrs.resize(static_cast<size_t>(mc.n_views) * mc.n_frames);
   for (size_t i = 0; i < in_ptrs.size(); ++i) in_ptrs[i] = in_images.data() + i * frame;
   in_proprio.resize(mc.proprio_dim);
+  init_limits();
   in_goal.resize(mc.text_dim);
 
   joint_reader = participant.reader(&sensor_msgs_msg_dds__JointState__desc, cfg.joint_states_topic,
@@ -426,6 +427,11 @@ void PolicyNode::Impl::policy_loop() {
       std::lock_guard<std::mutex> lk(mu);
       last_rejection = std::string("policy: ") + runtime::to_string(s.code) + ": " + s.message;
       state_dirty = true;
+      continue;
+    }
+    emulate_delay();
+    if (!limit_chunk(&res, req.stamp_ns)) {
+      publish_stop();  // the robot holds rather than receive a NaN
       continue;
     }
     const int64_t pub = now_ns();

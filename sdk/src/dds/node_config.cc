@@ -81,6 +81,10 @@ NodeConfig load_node_config(const std::string& path) {
                                 "unknown_task",
                                 "kernel",
                                 "verbose",
+                                "action_min",
+                                "action_max",
+                                "action_max_step",
+                                "added_delay_ms",
                                 "comment"};
   for (auto it = j.begin(); it != j.end(); ++it) {
     bool known = false;
@@ -140,6 +144,12 @@ NodeConfig load_node_config(const std::string& path) {
     throw std::runtime_error("node config: unknown_task must be reject or embed");
   get(j, "kernel", &c.kernel);
   get(j, "verbose", &c.verbose);
+  get(j, "action_min", &c.action_min);
+  get(j, "action_max", &c.action_max);
+  get(j, "action_max_step", &c.action_max_step);
+  get(j, "added_delay_ms", &c.added_delay_ms);
+  if (!(c.added_delay_ms >= 0))
+    throw std::runtime_error("node config: added_delay_ms must be >= 0");
   auto positive = [](double v, const char* k) {
     if (!(v > 0)) throw std::runtime_error(std::string("node config: ") + k + " must be > 0");
   };

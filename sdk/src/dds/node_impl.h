@@ -10,6 +10,7 @@
 
 #include "smodp/dds/node.h"
 #include "smodp/dds/participant.h"
+#include "smodp/sdk/action_limits.h"
 #include "smodp/sdk/policy_runner.h"
 
 namespace smodp::dds {
@@ -68,6 +69,13 @@ struct PolicyNode::Impl {
   void wait_until(int64_t t);  // with mu held: look again at time t (ns) at the latest
   void update_state(int64_t now);
   void set_state(NodeState s, const std::string& reason);
+
+  // node_limits.cc
+  void init_limits();
+  // Limits r's actions in place of the runtime's (r->actions then points to `limited`);
+  // false when the chunk has a NaN/Inf and must not be published.
+  bool limit_chunk(runtime::ActResult* r, int64_t stamp_ns);
+  void emulate_delay() const;
 
   // node_publish.cc
   void init_messages();
@@ -134,6 +142,12 @@ struct PolicyNode::Impl {
     uint64_t seq = 0;
   };
   std::unique_ptr<Messages> msgs;
+
+  // Safety limits (policy thread only): the last published chunk, to rate-limit the next
+  // one's first action against the action the robot is executing at its stamp.
+  std::unique_ptr<sdk::ActionLimits> limits;
+  std::vector<float> limited, prev_limited;
+  int64_t prev_limited_stamp = 0;
 };
 
 }  // namespace smodp::dds

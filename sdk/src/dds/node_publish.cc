@@ -105,6 +105,7 @@ void PolicyNode::Impl::publish_heartbeat() {
   hb.state_name = cstr(state_name);
   hb.reason = cstr(why);
   hb.chunks = stats.chunks.load();
+  hb.clipped_actions = stats.clipped_actions.load();
   hb.model = cstr(model_path);
   dds_write(heartbeat_writer, &hb);
 }
@@ -150,7 +151,9 @@ void PolicyNode::Impl::publish_diagnostics() {
              {"malformed_joint_states", std::to_string(stats.malformed_joint_states.load())},
              {"unknown_tasks", std::to_string(stats.unknown_tasks.load())},
              {"policy_errors", std::to_string(stats.policy_errors.load())},
-             {"holds", std::to_string(stats.holds.load())}});
+             {"holds", std::to_string(stats.holds.load())},
+             {"clipped_actions", std::to_string(stats.clipped_actions.load())},
+             {"nonfinite_chunks", std::to_string(stats.nonfinite_chunks.load())}});
   std::vector<diagnostic_msgs_msg_dds__KeyValue_> values(kv.size());
   for (size_t i = 0; i < kv.size(); ++i) {
     values[i].key = cstr(kv[i].first);

@@ -18,6 +18,39 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// Execution mode and smoothness over all episodes: the mean of the episodes' mean squared
+// jerk, and the share of control steps that had no action.
+void add_smoothness(const DdsEvalResult& r, nlohmann::json* out) {
+  auto& j = *out;
+  const RealtimeOptions& realtime = r.realtime;
+  j["execution"] = realtime.rate_hz > 0 ? "realtime" : "lockstep";
+  if (realtime.rate_hz > 0) {
+    j["rate_hz"] = realtime.rate_hz;
+    j["merge"] = sdk::to_string(realtime.merge);
+    j["ensemble_k"] = realtime.ensemble_k;
+    j["blend_steps"] = realtime.blend_steps;
+    j["threshold_actions"] = realtime.threshold_actions >= 0 ? realtime.threshold_actions
+                                                             : realtime.horizon - realtime.n_exec;
+  }
+  double jerk = 0;
+  int64_t steps = 0, idle = 0, stale_chunks = 0, stale_actions = 0, clipped = 0;
+  for (const auto& e : r.episodes) {
+    jerk += e.mean_sq_jerk;
+    steps += e.steps;
+    idle += e.no_action_steps;
+    stale_chunks += e.stale_chunks;
+    stale_actions += e.stale_actions;
+    clipped += e.clipped_actions;
+  }
+  j["mean_sq_jerk"] = r.episodes.empty() ? 0.0 : jerk / r.episodes.size();
+  j["steps"] = steps;
+  j["no_action_steps"] = idle;
+  j["no_action_share"] = steps ? static_cast<double>(idle) / steps : 0.0;
+  j["stale_chunks"] = stale_chunks;
+  j["stale_actions"] = stale_actions;
+  j["clipped_actions"] = clipped;
+}
+
 }  // namespace
 
 std::string DdsEvalResult::to_json() const {
@@ -25,6 +58,7 @@ std::string DdsEvalResult::to_json() const {
   j["via_dds"] = true;
   j["seed_mismatches"] = seed_mismatches;
   j["round_trip_ms_median"] = round_trip_ms_median;
+  add_smoothness(*this, &j);
   nlohmann::json eps = nlohmann::json::array();
   for (size_t i = 0; i < episodes.size(); ++i) {
     const auto& e = episodes[i];
@@ -38,6 +72,11 @@ std::string DdsEvalResult::to_json() const {
                    {"chunks", e.chunks},
                    {"republished", e.republished},
                    {"seed_mismatches", e.seed_mismatches},
+                   {"mean_sq_jerk", e.mean_sq_jerk},
+                   {"no_action_steps", e.no_action_steps},
+                   {"stale_chunks", e.stale_chunks},
+                   {"stale_actions", e.stale_actions},
+                   {"clipped_actions", e.clipped_actions},
                    {"action_digest", digest}});
   }
   j["episode_results"] = eps;
@@ -56,7 +95,7 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
   for (int t : tasks)
     if (t < 0 || t >= static_cast<int>(suite.tasks.size()))
       throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range");
-  int image_size = d.image_size;
+  int image_size = d.image_size, horizon = 0, n_exec = 0;
   if (!o.model.empty()) {  // only to render at the model's resolution and fail early
     std::unique_ptr<sdk::PolicyRunner> probe;
     if (const auto s = sdk::PolicyRunner::load(o.model, sdk::RunnerOptions{}, &probe); !s.ok())
@@ -65,15 +104,25 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
     if (c.action_dim != 7 || c.proprio_dim != 9 || c.n_views != 2)
       throw std::runtime_error(o.model + ": not a policy for the simulated robot");
     if (image_size <= 0) image_size = c.image_size;
+    horizon = c.horizon;
+    n_exec = o.n_exec > 0 ? std::min(o.n_exec, c.horizon) : c.n_exec;
   }
   if (image_size <= 0) image_size = 128;
   DdsRobotOptions ro = d.robot;
   if (o.n_exec > 0) ro.n_exec = o.n_exec;
+  if (ro.realtime.rate_hz > 0) {
+    if (horizon == 0)
+      throw std::runtime_error(
+          "eval --via-dds --rate: give --model (the chunk horizon and n_exec)");
+    ro.realtime.horizon = horizon;
+    ro.realtime.n_exec = n_exec;
+  }
   DdsRobot robot(ro);
   if (!robot.wait_for_node(ro.node_timeout))
     throw std::runtime_error("eval --via-dds: no node publishes chunks on domain " +
                              std::to_string(ro.domain) + " (start `smodp node`)");
   DdsEvalResult res;
+  res.realtime = ro.realtime;
   std::vector<TaskResult> per(suite.tasks.size());
   std::vector<double> inference, round_trip;
   std::unique_ptr<SimEnv> env;

@@ -10,11 +10,27 @@
 #include <string>
 #include <vector>
 
+#include "smodp/sdk/action_scheduler.h"
 #include "smodp/sim/env.h"
 #include "smodp/sim/eval.h"
 #include "smodp/sim/tasks.h"
 
 namespace smodp::sim {
+
+// A real-time controller instead of lockstep: the robot steps at rate_hz whether or not a
+// chunk has arrived, and sdk::ActionScheduler decides when to ask for the next chunk and which
+// action each tick executes; sdk::ActionLimits bounds every action to [-1, 1] after it.
+struct RealtimeOptions {
+  double rate_hz = 0;  // 0: lockstep (run_episode waits for every chunk)
+  sdk::MergePolicy merge = sdk::MergePolicy::kReplace;
+  double ensemble_k = 0.01;
+  int blend_steps = 3;
+  // Ask for the next chunk when this many actions remain; < 0: horizon - n_exec, so a chunk
+  // is requested after n_exec actions, as often as lockstep replans.
+  int threshold_actions = -1;
+  bool latency_aware = true;
+  int horizon = 0, n_exec = 0;  // the model's (required)
+};
 
 struct DdsRobotOptions {
   int domain = 0;
@@ -30,6 +46,7 @@ struct DdsRobotOptions {
   double give_up = 30.0;          // s without any chunk: the episode fails with an error
   double node_timeout = 30.0;     // s to wait for a node to appear
   bool verbose = false;
+  RealtimeOptions realtime;
 };
 
 // One episode through the node. `action_digest` hashes the bits of every executed action,
@@ -41,6 +58,12 @@ struct DdsEpisode {
   int republished = 0;      // observations sent again after chunk_timeout
   int seed_mismatches = 0;  // chunks whose seed was not the in-process eval's
   uint64_t action_digest = 0;
+  // Smoothness: mean over steps of |jerk|^2 of the commanded hand position (m^2/s^6), from the
+  // position deltas each executed action commands.
+  double mean_sq_jerk = 0;
+  // Real-time only: control ticks with no planned action (the hand held still), chunks
+  // dropped because every action was stale, stale leading actions skipped, actions bounded.
+  int no_action_steps = 0, stale_chunks = 0, stale_actions = 0, clipped_actions = 0;
   double hand[3] = {0, 0, 0};
   std::vector<double> round_trip_ms;  // observation published -> chunk received
   std::vector<double> inference_ms;   // as the node reports it
@@ -60,7 +83,9 @@ class DdsRobot {
   // must be that task). Chunk k is expected with the seed the in-process eval uses:
   // hash_seed("eval", seed, t << 32 | e) + k. Throws std::runtime_error if the node is gone
   // for longer than give_up.
+  // With options.realtime.rate_hz > 0 the episode runs in real time (run_realtime_episode).
   DdsEpisode run_episode(SimEnv& env, const Suite& suite, int t, int e, uint64_t seed);
+  DdsEpisode run_realtime_episode(SimEnv& env, const Suite& suite, int t, int e, uint64_t seed);
 
   // Streams like a real robot for `seconds`: an observation every 1/rate_hz s, each step
   // executing the next action of the newest chunk (the episode restarts when it ends).
@@ -84,6 +109,19 @@ uint64_t eval_chunk_seed(uint64_t seed, int task, int episode);
 // Digest step shared by run_episode and in-process replays: folds one action into `h`.
 uint64_t digest_action(uint64_t h, const float* action, int n);
 
+// Accumulates the squared jerk of the hand position an action sequence commands.
+class JerkMeter {
+ public:
+  void add(const float* action);  // the position deltas of one executed action
+  double mean_sq() const { return n_ ? sum_ / n_ : 0.0; }
+
+ private:
+  double v_[2][3] = {{0, 0, 0}, {0, 0, 0}};  // the previous two velocities
+  int seen_ = 0;
+  int64_t n_ = 0;
+  double sum_ = 0;
+};
+
 struct DdsEvalOptions {
   DdsRobotOptions robot;
   int image_size = 0;     // camera resolution; 0: the model's (needs EvalOptions.model)
@@ -96,6 +134,7 @@ struct DdsEvalResult {
   std::vector<int> episode_task, episode_index;
   int seed_mismatches = 0;
   double round_trip_ms_median = 0;
+  RealtimeOptions realtime;  // rate_hz 0: lockstep
   std::string to_json() const;
 };
 

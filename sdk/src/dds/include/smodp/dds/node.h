@@ -54,6 +54,12 @@ struct NodeConfig {
   UnknownTask unknown_task = UnknownTask::kReject;
   std::string kernel = "auto";
   bool verbose = false;
+  // Safety limits on every published action (action_dim values each; empty: none). A chunk
+  // with a NaN or Inf is never published: the node sends the stop trajectory instead.
+  std::vector<float> action_min, action_max, action_max_step;
+  // Sleep this long after each inference before publishing: emulates a slower computer (a
+  // larger model on a small board) when measuring how a robot copes with latency.
+  double added_delay_ms = 0;
 };
 
 // Reads a node.json over the defaults; throws std::runtime_error naming the bad key.
@@ -73,7 +79,9 @@ struct NodeStats {
   std::atomic<uint64_t> malformed_joint_states{0};
   std::atomic<uint64_t> unknown_tasks{0};
   std::atomic<uint64_t> policy_errors{0};
-  std::atomic<uint64_t> holds{0};  // transitions into HOLD
+  std::atomic<uint64_t> holds{0};             // transitions into HOLD
+  std::atomic<uint64_t> clipped_actions{0};   // published actions changed by the limits
+  std::atomic<uint64_t> nonfinite_chunks{0};  // chunks with a NaN/Inf, not published
 };
 
 class PolicyNode {
