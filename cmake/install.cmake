@@ -37,7 +37,7 @@ install(TARGETS ${SMODP_EXPORTED_TARGETS} EXPORT smodpTargets
 install(FILES sdk/include/smodp/smodp.h ${SMODP_GENERATED_INCLUDE_DIR}/smodp/version.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp COMPONENT dev)
 install(FILES sdk/include/smodp/sdk/policy_runner.h sdk/include/smodp/sdk/action_scheduler.h
-              sdk/include/smodp/sdk/action_limits.h
+              sdk/include/smodp/sdk/action_limits.h sdk/include/smodp/sdk/trajectory.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp/sdk COMPONENT dev)
 if(TARGET smodp_preprocess)
   install(FILES sdk/include/smodp/sdk/preprocess.h

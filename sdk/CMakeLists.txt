@@ -5,7 +5,8 @@
 # Executing chunks on a robot (include/smodp/sdk/action_scheduler.h, action_limits.h): the
 # scheduler and the safety limits. The standard library only, so a controller can link it
 # without the runtime, DDS or OpenCV.
-add_library(smodp_exec STATIC src/exec/action_scheduler.cc src/exec/action_limits.cc)
+add_library(smodp_exec STATIC src/exec/action_scheduler.cc src/exec/action_limits.cc
+                       src/exec/trajectory.cc)
 target_include_directories(smodp_exec PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_features(smodp_exec PUBLIC cxx_std_17)

@@ -222,9 +222,12 @@ bool FakeRobot::wait_trajectory(double seconds, Trajectory* out, bool want_empty
         out->names.push_back(t.joint_names._buffer[i]);
       out->points.clear();
       out->times.clear();
+      out->velocities.clear();
       for (uint32_t i = 0; i < t.points._length; ++i) {
         const auto& p = t.points._buffer[i];
         out->points.emplace_back(p.positions._buffer, p.positions._buffer + p.positions._length);
+        out->velocities.emplace_back(p.velocities._buffer,
+                                     p.velocities._buffer + p.velocities._length);
         out->times.push_back(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9);
       }
       out->stamp = dds::to_ns(t.header.stamp);

@@ -74,7 +74,7 @@ class FakeRobot {
 
   struct Trajectory {
     std::vector<std::string> names;
-    std::vector<std::vector<double>> points;
+    std::vector<std::vector<double>> points, velocities;
     std::vector<double> times;
     int64_t stamp = 0;
   };

@@ -68,7 +68,37 @@ TEST(NodeLimits, EveryPublishedActionIsWithinTheLimitsAndClippingIsCounted) {
   EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
 }
 
-TEST(NodeLimits, AddedDelayIsInTheLatencyButNotInTheInference) {
+TEST(NodeTrajectory, UpsampledPointsWithVelocitiesPassThroughTheChunk) {
+  use_loopback_config();
+  const std::string dir = temp_dir("trajectory");
+  const std::string model = model_in(dir);
+  const int domain = 76;
+  NodeProcess node(model, write_node_config(dir, ", \"trajectory_upsample\": 4"), domain,
+                   dir + "/node.log");
+  FakeRobot robot(domain);
+  ASSERT_TRUE(robot.wait_node(20)) << node.log();
+  robot.send_task(kTask, 6, true, 5);
+  ASSERT_TRUE(robot.wait_task(6, 5)) << node.log();
+  FakeRobot::Chunk c;
+  int64_t stamp = 0;
+  ASSERT_TRUE(observe_until_chunk(robot, 2, &c, &stamp)) << node.log();
+  FakeRobot::Trajectory t;
+  ASSERT_TRUE(robot.wait_trajectory(2, &t, false));
+  EXPECT_EQ(t.stamp, stamp) << "the trajectory starts at its observation";
+  const int H = static_cast<int>(c.horizon), A = static_cast<int>(c.action_dim);
+  ASSERT_EQ(t.points.size(), static_cast<size_t>(1 + (H - 1) * 4));
+  for (size_t k = 0; k < t.points.size(); ++k) {
+    EXPECT_NEAR(t.times[k], 0.05 + k * 0.0125, 1e-9);
+    ASSERT_EQ(t.velocities[k].size(), static_cast<size_t>(A));
+  }
+  for (int i = 0; i < H; ++i)
+    for (int a = 0; a < A; ++a)
+      EXPECT_EQ(t.points[i * 4][a], static_cast<double>(c.actions[i * A + a]));
+  for (int a = 0; a < A; ++a) EXPECT_EQ(t.velocities.back()[a], 0.0) << "at rest at the end";
+  EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
+}
+
+TEST(NodeLimits, AddedDelayIsInTheRoundTrip) {
   use_loopback_config();
   const std::string dir = temp_dir("delay");
   const std::string model = model_in(dir);

@@ -13,7 +13,7 @@ idlc_generate(TARGET smodp_dds_types FILES ${SMODP_IDL_FILES} INCLUDES ${SMODP_I
               DEFAULT_EXTENSIBILITY final)
 
 add_library(smodp_dds STATIC participant.cc node_config.cc node.cc node_publish.cc
-                             node_limits.cc)
+                             node_limits.cc node_trajectory.cc)
 # Installed, the generated message headers live in include/smodp/dds/msgs and their code is
 # inside libsmodp_dds.a.
 target_include_directories(smodp_dds PUBLIC

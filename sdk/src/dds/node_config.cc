@@ -85,6 +85,8 @@ NodeConfig load_node_config(const std::string& path) {
                                 "action_max",
                                 "action_max_step",
                                 "added_delay_ms",
+                                "trajectory_velocities",
+                                "trajectory_upsample",
                                 "comment"};
   for (auto it = j.begin(); it != j.end(); ++it) {
     bool known = false;
@@ -148,6 +150,10 @@ NodeConfig load_node_config(const std::string& path) {
   get(j, "action_max", &c.action_max);
   get(j, "action_max_step", &c.action_max_step);
   get(j, "added_delay_ms", &c.added_delay_ms);
+  get(j, "trajectory_velocities", &c.trajectory_velocities);
+  get(j, "trajectory_upsample", &c.trajectory_upsample);
+  if (c.trajectory_upsample < 1 || c.trajectory_upsample > 100)
+    throw std::runtime_error("node config: trajectory_upsample must be 1..100");
   if (!(c.added_delay_ms >= 0))
     throw std::runtime_error("node config: added_delay_ms must be >= 0");
   auto positive = [](double v, const char* k) {

@@ -77,6 +77,10 @@ struct PolicyNode::Impl {
   bool limit_chunk(runtime::ActResult* r, int64_t stamp_ns);
   void emulate_delay() const;
 
+  // node_trajectory.cc: JointTrajectory points (positions, velocities, upsampling).
+  void init_trajectory_points();
+  void fill_trajectory_points(const runtime::ActResult& r);
+
   // node_publish.cc
   void init_messages();
   void publish_chunk(const runtime::ActResult& r, const Request& req, const TaskSlot& task,
@@ -131,7 +135,8 @@ struct PolicyNode::Impl {
   struct Messages {
     std::vector<std::string> names;
     std::vector<char*> name_ptrs;
-    std::vector<double> positions;  // horizon x action_dim
+    std::vector<double> positions, velocities;  // points x action_dim
+    std::vector<double> times;                  // points
     std::vector<trajectory_msgs_msg_dds__JointTrajectoryPoint_> points;
     trajectory_msgs_msg_dds__JointTrajectory_ traj{};
     trajectory_msgs_msg_dds__JointTrajectory_ stop{};

@@ -21,14 +21,7 @@ void PolicyNode::Impl::init_messages() {
   for (int a = 0; a < A; ++a)
     m.names.push_back(cfg.action_names.empty() ? "a" + std::to_string(a) : cfg.action_names[a]);
   for (auto& n : m.names) m.name_ptrs.push_back(cstr(n));
-  m.positions.assign(static_cast<size_t>(H) * A, 0.0);
-  m.points.resize(H);
-  for (int i = 0; i < H; ++i) {
-    auto& p = m.points[i];
-    p = {};
-    borrow(&p.positions, m.positions.data() + static_cast<size_t>(i) * A, A);
-    p.time_from_start = to_duration((i + 1) * cfg.dt);
-  }
+  init_trajectory_points();
   m.traj.header.frame_id = cstr(cfg.frame_id);
   borrow(&m.traj.joint_names, m.name_ptrs.data(), m.name_ptrs.size());
   borrow(&m.traj.points, m.points.data(), m.points.size());
@@ -52,7 +45,7 @@ void PolicyNode::Impl::publish_chunk(const runtime::ActResult& r, const Request&
   Messages& m = *msgs;
   const size_t n = static_cast<size_t>(r.horizon) * r.action_dim;
   std::copy(r.actions, r.actions + n, m.actions.begin());
-  for (size_t i = 0; i < n; ++i) m.positions[i] = r.actions[i];
+  fill_trajectory_points(r);
   const size_t ne = static_cast<size_t>(r.n_layers) * r.top_k;
   if (r.experts) std::copy(r.experts, r.experts + ne, m.experts.begin());
   if (r.gates) std::copy(r.gates, r.gates + ne, m.gates.begin());

@@ -60,6 +60,10 @@ struct NodeConfig {
   // Sleep this long after each inference before publishing: emulates a slower computer (a
   // larger model on a small board) when measuring how a robot copes with latency.
   double added_delay_ms = 0;
+  // JointTrajectory points carry velocities (a controller then interpolates cubically), and
+  // `trajectory_upsample` points per action interval (1: one point per action).
+  bool trajectory_velocities = true;
+  int trajectory_upsample = 1;
 };
 
 // Reads a node.json over the defaults; throws std::runtime_error naming the bad key.
