@@ -33,7 +33,7 @@ void add_smoothness(const DdsEvalResult& r, nlohmann::json* out) {
                                                              : realtime.horizon - realtime.n_exec;
   }
   double jerk = 0;
-  int64_t steps = 0, idle = 0, stale_chunks = 0, stale_actions = 0, clipped = 0;
+  int64_t steps = 0, idle = 0, stale_chunks = 0, stale_actions = 0, clipped = 0, late = 0;
   for (const auto& e : r.episodes) {
     jerk += e.mean_sq_jerk;
     steps += e.steps;
@@ -41,6 +41,7 @@ void add_smoothness(const DdsEvalResult& r, nlohmann::json* out) {
     stale_chunks += e.stale_chunks;
     stale_actions += e.stale_actions;
     clipped += e.clipped_actions;
+    late += e.late_ticks;
   }
   j["mean_sq_jerk"] = r.episodes.empty() ? 0.0 : jerk / r.episodes.size();
   j["steps"] = steps;
@@ -49,6 +50,7 @@ void add_smoothness(const DdsEvalResult& r, nlohmann::json* out) {
   j["stale_chunks"] = stale_chunks;
   j["stale_actions"] = stale_actions;
   j["clipped_actions"] = clipped;
+  j["late_ticks"] = late;
 }
 
 }  // namespace
@@ -77,6 +79,7 @@ std::string DdsEvalResult::to_json() const {
                    {"stale_chunks", e.stale_chunks},
                    {"stale_actions", e.stale_actions},
                    {"clipped_actions", e.clipped_actions},
+                   {"late_ticks", e.late_ticks},
                    {"action_digest", digest}});
   }
   j["episode_results"] = eps;

@@ -90,7 +90,7 @@ DdsEpisode DdsRobot::run_realtime_episode(SimEnv& env, const Suite& suite, int t
   const int64_t give_up = static_cast<int64_t>(I.opts.give_up * 1e9);
   std::vector<int64_t> asked;  // stamps of requests not answered yet
   int64_t tick_time = now_ns(), last_chunk = tick_time;
-  sched.reset(tick_time);
+  bool started = false;
   auto take = [&] {
     dds::take_each<smodp_msgs_msg_dds__ActionChunk_>(I.chunk_reader, [&](const auto& c) {
       const int64_t s = dds::to_ns(c.observation_stamp);
@@ -103,36 +103,70 @@ DdsEpisode DdsRobot::run_realtime_episode(SimEnv& env, const Suite& suite, int t
       out.chunks++;
       out.round_trip_ms.push_back((now - s) * 1e-6);
       out.inference_ms.push_back(c.inference_ms);
-      sched.add_chunk(c.actions._buffer, static_cast<int>(c.horizon), s, now);
+      // The robot rests until its first plan arrives, so none of that plan is stale: the
+      // controller's clock starts with it.
+      if (!started) sched.reset(now);
+      const auto r =
+          sched.add_chunk(c.actions._buffer, static_cast<int>(c.horizon), started ? s : now, now);
+      started = true;
+      if (I.opts.verbose)
+        std::fprintf(stderr, "sim: chunk of %.1f ms ago: %s, %d planned\n", (now - s) * 1e-6,
+                     r == sdk::ChunkResult::kMerged ? "merged" : "dropped", sched.remaining());
     });
   };
+  auto request = [&] {
+    env.observe(&ob);  // the state this tick's action is applied to
+    const int64_t stamp = now_ns();
+    I.publish_observation(ob, stamp);
+    sched.on_request(stamp);
+    if (asked.size() >= 8) asked.erase(asked.begin());  // long-lost requests
+    asked.push_back(stamp);
+    return stamp;
+  };
+  auto check_alive = [&] {
+    if (now_ns() - last_chunk > give_up)
+      throw std::runtime_error("sim: no action chunk for " + std::to_string(I.opts.give_up) +
+                               " s; is a node serving domain " + std::to_string(I.opts.domain) +
+                               "?");
+  };
+  // Start: the first observation (which also renders the scene once, slow the first time),
+  // sent again if unanswered, until a plan arrives.
+  for (int64_t sent = request(); !started; check_alive()) {
+    wait_taking_chunks(I.waitset, now_ns() + 20000000, take);
+    if (!started && now_ns() - sent > static_cast<int64_t>(I.opts.chunk_timeout * 1e9)) {
+      sent = request();
+      out.republished++;
+    }
+  }
+  tick_time = now_ns();
   float a[7];
   while (!env.done()) {
     take();
     if (sched.should_request(tick_time)) {
-      env.observe(&ob);  // the state this tick's action is applied to
-      const int64_t stamp = now_ns();
-      I.publish_observation(ob, stamp);
-      sched.on_request(stamp);
-      if (asked.size() >= 8) asked.erase(asked.begin());  // long-lost requests
-      asked.push_back(stamp);
+      const int64_t stamp = request();
+      if (I.opts.verbose)
+        std::fprintf(stderr, "sim: step %d: request (%d planned, threshold %d, %.1f ms late)\n",
+                     env.steps(), sched.remaining(), sched.threshold(), (stamp - tick_time) * 1e-6);
     }
     if (sched.tick(tick_time, a) == sdk::TickResult::kHold) out.no_action_steps++;
     if (limits.apply(a, a) == sdk::LimitResult::kClipped) out.clipped_actions++;
     out.action_digest = digest_action(out.action_digest, a, 7);
     jerk.add(a);
     env.step(a);
-    if (now_ns() - last_chunk > give_up)
-      throw std::runtime_error("sim: no action chunk for " + std::to_string(I.opts.give_up) +
-                               " s; is a node serving domain " + std::to_string(I.opts.domain) +
-                               "?");
+    check_alive();
     tick_time += period;
+    if (now_ns() - tick_time > period) {
+      // More than a period behind (a descheduled process): like a real controller, skip the
+      // missed ticks rather than run them back to back; the scheduler drops their actions.
+      out.late_ticks++;
+      tick_time = now_ns();
+    }
     wait_taking_chunks(I.waitset, tick_time, take);
   }
   const auto& st = sched.stats();
   out.stale_chunks = static_cast<int>(st.stale_chunks);
   out.stale_actions = static_cast<int>(st.stale_actions);
-  out.republished = static_cast<int>(st.request_timeouts);
+  out.republished += static_cast<int>(st.request_timeouts);
   out.mean_sq_jerk = jerk.mean_sq();
   out.success = env.success();
   out.steps = env.steps();

@@ -63,7 +63,10 @@ struct DdsEpisode {
   double mean_sq_jerk = 0;
   // Real-time only: control ticks with no planned action (the hand held still), chunks
   // dropped because every action was stale, stale leading actions skipped, actions bounded.
+  // late_ticks: the controller fell more than a period behind and skipped ticks (an
+  // overloaded machine; the simulation does not advance for them).
   int no_action_steps = 0, stale_chunks = 0, stale_actions = 0, clipped_actions = 0;
+  int late_ticks = 0;
   double hand[3] = {0, 0, 0};
   std::vector<double> round_trip_ms;  // observation published -> chunk received
   std::vector<double> inference_ms;   // as the node reports it
