@@ -232,9 +232,12 @@ bool FakeRobot::wait_trajectory(double seconds, Trajectory* out, bool want_empty
         out->names.push_back(t.joint_names._buffer[i]);
       out->points.clear();
       out->times.clear();
+      out->velocities.clear();
       for (uint32_t i = 0; i < t.points._length; ++i) {
         const auto& p = t.points._buffer[i];
         out->points.emplace_back(p.positions._buffer, p.positions._buffer + p.positions._length);
+        out->velocities.emplace_back(p.velocities._buffer,
+                                     p.velocities._buffer + p.velocities._length);
         out->times.push_back(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9);
       }
       out->stamp = dds::to_ns(t.header.stamp);
@@ -250,9 +253,9 @@ bool FakeRobot::wait_heartbeat(const std::string& state, const std::string& reas
     dds::take_each<smodp_msgs_msg_dds__Heartbeat_>(hb_, [&](const auto& h) {
       const std::string name = h.state_name ? h.state_name : "";
       const std::string why = h.reason ? h.reason : "";
-      if (got || name != state || why.find(reason) == std::string::npos) return;
-      got = true;
-      if (out) *out = {h.state, name, why, h.task_id};
+      if (name != state || why.find(reason) == std::string::npos) return;
+      got = true;  // the newest matching one
+      if (out) *out = {h.state, name, why, h.task_id, h.clipped_actions};
     });
     return got;
   });

@@ -75,7 +75,7 @@ class FakeRobot {
 
   struct Trajectory {
     std::vector<std::string> names;
-    std::vector<std::vector<double>> points;
+    std::vector<std::vector<double>> points, velocities;
     std::vector<double> times;
     int64_t stamp = 0;
   };
@@ -85,6 +85,7 @@ class FakeRobot {
     int state = -1;
     std::string state_name, reason;
     uint32_t task_id = 0;
+    uint64_t clipped_actions = 0;
   };
   // Waits for a heartbeat whose state name is `state` (and whose reason contains `reason`).
   bool wait_heartbeat(const std::string& state, const std::string& reason, double seconds,

@@ -11,6 +11,7 @@
 #include "smodp/dds/checks.h"
 #include "smodp/dds/node.h"
 #include "smodp/dds/participant.h"
+#include "smodp/sdk/action_limits.h"
 #include "smodp/sdk/policy_runner.h"
 
 namespace smodp::dds {
@@ -73,6 +74,17 @@ struct PolicyNode::Impl {
   std::string joint_problem(int64_t now, int64_t max_age) const;  // "" when fresh
   void set_state(NodeState s, const std::string& reason);
 
+  // node_limits.cc
+  void init_limits();
+  // Limits r's actions in place of the runtime's (r->actions then points to `limited`);
+  // false when the chunk has a NaN/Inf and must not be published.
+  bool limit_chunk(runtime::ActResult* r, int64_t stamp_ns);
+  void emulate_delay() const;
+
+  // node_trajectory.cc: JointTrajectory points (positions, velocities, upsampling).
+  void init_trajectory_points();
+  void fill_trajectory_points(const runtime::ActResult& r);
+
   // node_publish.cc
   void init_messages();
   void publish_chunk(const runtime::ActResult& r, const Request& req, const TaskSlot& task,
@@ -131,7 +143,8 @@ struct PolicyNode::Impl {
   struct Messages {
     std::vector<std::string> names;
     std::vector<char*> name_ptrs;
-    std::vector<double> positions;  // horizon x action_dim
+    std::vector<double> positions, velocities;  // points x action_dim
+    std::vector<double> times;                  // points
     std::vector<trajectory_msgs_msg_dds__JointTrajectoryPoint_> points;
     trajectory_msgs_msg_dds__JointTrajectory_ traj{};
     trajectory_msgs_msg_dds__JointTrajectory_ stop{};
@@ -142,6 +155,12 @@ struct PolicyNode::Impl {
     uint64_t seq = 0;
   };
   std::unique_ptr<Messages> msgs;
+
+  // Safety limits (policy thread only): the last published chunk, to rate-limit the next
+  // one's first action against the action the robot is executing at its stamp.
+  std::unique_ptr<sdk::ActionLimits> limits;
+  std::vector<float> limited, prev_limited;
+  int64_t prev_limited_stamp = 0;
 };
 
 }  // namespace smodp::dds
