@@ -20,7 +20,7 @@ using nlohmann::json;
 json parse(const std::string& text, const std::string& what) {
   try {
     return json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number beyond double
     fail(what, std::string("not valid JSON: ") + e.what());
   }
 }

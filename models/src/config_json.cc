@@ -44,7 +44,7 @@ ModelConfig config_from_json(const std::string& text) {
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number beyond double
     throw ConfigError(std::string("config is not valid JSON: ") + e.what());
   }
   if (!j.is_object()) throw ConfigError("config must be a JSON object");

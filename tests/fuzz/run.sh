@@ -27,7 +27,8 @@ for t in "${targets[@]}"; do
     "$bin" -runs=0 "$here/regressions/$t"/* > "$work/regressions.log" 2>&1 ||
       { cat "$work/regressions.log"; echo "fuzz: $t fails a regression input"; exit 1; }
   fi
-  (cd "$work" && TMPDIR=$work "$bin" corpus -max_total_time="$seconds" -max_len=$max_len \
+  # A fixed seed: each CI run explores the same way first, so a pass is reproducible.
+  (cd "$work" && TMPDIR=$work "$bin" corpus -seed=1 -max_total_time="$seconds" -max_len=$max_len \
      -timeout=10 -rss_limit_mb=3072 -print_final_stats=1 > run.log 2>&1) ||
     { tail -n 60 "$work/run.log"; echo "fuzz: $t found a crash (input in $work)"; exit 1; }
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$work/run.log")
