@@ -148,8 +148,16 @@ int read_float_matrix(hid_t demo, const std::string& key, const std::string& whe
   const auto dims = dataset_dims(ds.get());
   if (dims.empty() || dims.size() > 2)
     fail(where, "dataset '" + key + "' has shape " + dims_string(dims) + ", expected (T, n)");
+  // A shape is only a header: a small (or corrupt) file can declare billions of values, so the
+  // shape is bounded before anything is allocated for it.
+  constexpr uint64_t kMaxSteps = 1000000, kMaxColumns = 4096;
+  const uint64_t cols64 = dims.size() == 2 ? dims[1] : 1;
+  if (dims[0] > kMaxSteps || cols64 > kMaxColumns)
+    fail(where, "dataset '" + key + "' has shape " + dims_string(dims) + ", more than " +
+                    std::to_string(kMaxSteps) + " steps of " + std::to_string(kMaxColumns) +
+                    " values a demonstration may have");
   *rows = static_cast<int>(dims[0]);
-  const int cols = dims.size() == 2 ? static_cast<int>(dims[1]) : 1;
+  const int cols = static_cast<int>(cols64);
   out->resize(static_cast<size_t>(*rows) * cols);
   if (!out->empty() &&
       H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, out->data()) < 0)
@@ -178,6 +186,10 @@ void read_images(hid_t demo, const std::string& key, const std::string& where, i
   if (dims.size() != 4 || dims[3] != 3 || dims[1] != dims[2])
     fail(where,
          "dataset '" + path + "' has shape " + dims_string(dims) + ", expected (T, S, S, 3) RGB");
+  // Bounded before allocating, like the float datasets: 1024 px is far beyond any policy input.
+  if (dims[0] != static_cast<hsize_t>(expect_t) || dims[1] > 1024)
+    fail(where, "dataset '" + path + "' has shape " + dims_string(dims) + ": " +
+                    std::to_string(expect_t) + " frames of at most 1024 px expected");
   const int t = static_cast<int>(dims[0]);
   const int s = static_cast<int>(dims[1]);
   if (t != expect_t)
