@@ -2,10 +2,8 @@
 // touch the heap. This binary counts every malloc and operator new while they run.
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
-#include <new>
 #include <vector>
 
 #include "smodp/sdk/action_limits.h"
