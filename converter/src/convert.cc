@@ -86,6 +86,7 @@ flatbuffers::Offset<fb::Config> write_config(flatbuffers::FlatBufferBuilder& b,
   cb.add_contrastive_temperature(c.contrastive_temperature);
   cb.add_keep_ratio(c.keep_ratio);
   cb.add_intra_layers_mask(c.intra_layers_mask);
+  cb.add_load_balance(static_cast<uint8_t>(c.load_balance));
   return cb.Finish();
 }
 

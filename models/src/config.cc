@@ -109,6 +109,7 @@ bool validate(const ModelConfig& c, char* err, size_t len) {
   if (static_cast<int>(c.attention) > 2) return fail(err, len, "attention", "unknown mode");
   if (static_cast<int>(c.routing) > 2) return fail(err, len, "routing", "unknown mode");
   if (static_cast<int>(c.schedule) > 1) return fail(err, len, "schedule", "unknown schedule");
+  if (static_cast<int>(c.load_balance) > 1) return fail(err, len, "load_balance", "unknown mode");
   return true;
 }
 
@@ -144,6 +145,16 @@ const char* to_string(NoiseSchedule s) {
   return "?";
 }
 
+const char* to_string(LoadBalance b) {
+  switch (b) {
+    case LoadBalance::kTokens:
+      return "tokens";
+    case LoadBalance::kContextAndChunks:
+      return "context_and_chunks";
+  }
+  return "?";
+}
+
 bool parse_attention(const char* s, AttentionMode* out) {
   for (auto m : {AttentionMode::kBlock, AttentionMode::kCausal, AttentionMode::kFull})
     if (std::strcmp(s, to_string(m)) == 0) return *out = m, true;
@@ -151,6 +162,11 @@ bool parse_attention(const char* s, AttentionMode* out) {
 }
 bool parse_routing(const char* s, RoutingMode* out) {
   for (auto m : {RoutingMode::kSkill, RoutingMode::kNoise, RoutingMode::kDense})
+    if (std::strcmp(s, to_string(m)) == 0) return *out = m, true;
+  return false;
+}
+bool parse_load_balance(const char* s, LoadBalance* out) {
+  for (auto m : {LoadBalance::kTokens, LoadBalance::kContextAndChunks})
     if (std::strcmp(s, to_string(m)) == 0) return *out = m, true;
   return false;
 }

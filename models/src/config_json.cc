@@ -126,7 +126,10 @@ ModelConfig config_from_json(const std::string& text) {
       c.contrastive_temperature = get_float(v, k);
     else if (k == "keep_ratio")
       c.keep_ratio = get_float(v, k);
-    else if (k == "intra_layers") {
+    else if (k == "load_balance") {
+      if (!parse_load_balance(get_string(v, k).c_str(), &c.load_balance))
+        bad(k, "must be one of tokens, context_and_chunks");
+    } else if (k == "intra_layers") {
       if (v.is_string() && v.get<std::string>() == "all") {
         c.intra_layers_mask = 0;
       } else if (v.is_array() && !v.empty()) {
@@ -192,6 +195,7 @@ std::string config_to_json(const ModelConfig& c, int indent) {
       if ((c.intra_layers_mask >> i) & 1u) l.push_back(i);
     j["intra_layers"] = l;
   }
+  j["load_balance"] = to_string(c.load_balance);
   return j.dump(indent);
 }
 
@@ -235,6 +239,20 @@ void save_config(const ModelConfig& cfg, const std::string& path) {
 
 bool operator==(const ModelConfig& a, const ModelConfig& b) {
   return config_to_json(a, -1) == config_to_json(b, -1);
+}
+
+bool same_network(const ModelConfig& a, const ModelConfig& b) {
+  ModelConfig x = b;
+  std::memcpy(x.name, a.name, sizeof(x.name));
+  x.n_exec = a.n_exec;
+  x.lambda_lb = a.lambda_lb;
+  x.lambda_inter = a.lambda_inter;
+  x.lambda_intra = a.lambda_intra;
+  x.contrastive_temperature = a.contrastive_temperature;
+  x.keep_ratio = a.keep_ratio;
+  x.intra_layers_mask = a.intra_layers_mask;
+  x.load_balance = a.load_balance;
+  return a == x;
 }
 
 }  // namespace smodp::models

@@ -61,6 +61,7 @@ TEST(ConfigJson, InconsistentValuesAreNamed) {
   EXPECT_NE(error_of(R"({"image_size": 60})").find("image_size"), std::string::npos);
   EXPECT_NE(error_of(R"({"cnn_channels": [6, 16]})").find("gn_groups"), std::string::npos);
   EXPECT_NE(error_of(R"({"intra_layers": [5]})").find("intra_layers"), std::string::npos);
+  EXPECT_NE(error_of(R"({"load_balance": "chunks"})").find("load_balance"), std::string::npos);
   EXPECT_NE(error_of("[1, 2]").find("object"), std::string::npos);
   EXPECT_NE(error_of("{").find("JSON"), std::string::npos);
 }
@@ -68,8 +69,10 @@ TEST(ConfigJson, InconsistentValuesAreNamed) {
 TEST(ConfigJson, ModesParse) {
   const auto c = config_from_json(
       R"({"attention": "causal", "routing": "noise", "renormalize_gates": true,
-          "intra_layers": [0]})");
+          "intra_layers": [0], "load_balance": "context_and_chunks"})");
   EXPECT_EQ(c.attention, AttentionMode::kCausal);
+  EXPECT_EQ(c.load_balance, LoadBalance::kContextAndChunks);
+  EXPECT_EQ(config_from_json(config_to_json(c, -1)).load_balance, LoadBalance::kContextAndChunks);
   EXPECT_EQ(c.routing, RoutingMode::kNoise);
   EXPECT_TRUE(c.renormalize_gates);
   EXPECT_TRUE(c.intra_layer(0));

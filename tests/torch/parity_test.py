@@ -27,8 +27,9 @@ from smodp_torch import checkpoint, config, safetensors  # noqa: E402
 import parity  # noqa: E402
 
 REL = 1e-4
-VARIANTS = [("block", "skill"), ("causal", "skill"), ("full", "skill"),
-            ("block", "noise"), ("causal", "dense"), ("full", "noise")]
+VARIANTS = [("block", "skill", {}), ("causal", "skill", {}), ("full", "skill", {}),
+            ("block", "noise", {}), ("causal", "dense", {}), ("full", "noise", {}),
+            ("block", "skill", {"load_balance": "context_and_chunks"})]
 PARITY_PY = os.path.join(common.TORCH_DIR, "parity.py")
 
 
@@ -92,9 +93,9 @@ def main():
         return common.SKIP
     errors = []
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (attention, routing) in enumerate(VARIANTS):
-            name = f"{attention}/{routing}"
-            d = common.variant("tiny", attention, routing)
+        for i, (attention, routing, extra) in enumerate(VARIANTS):
+            name = "/".join([attention, routing, *extra.values()])
+            d = common.variant("tiny", attention, routing, **extra)
             cfg_path = common.write_config(d, os.path.join(tmp, f"cfg{i}.json"))
             params = os.path.join(tmp, f"params{i}.safetensors")
             common.smodp_init(smodp, cfg_path, params, seed=100 + i)

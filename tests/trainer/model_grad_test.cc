@@ -16,7 +16,8 @@ namespace smodp::trainer {
 namespace {
 
 models::ModelConfig small_config(models::RoutingMode routing, models::AttentionMode attention,
-                                 bool renorm) {
+                                 bool renorm,
+                                 models::LoadBalance balance = models::LoadBalance::kTokens) {
   models::ModelConfig c;
   std::snprintf(c.name, sizeof(c.name), "gradcheck");
   c.d_model = 16;
@@ -28,6 +29,7 @@ models::ModelConfig small_config(models::RoutingMode routing, models::AttentionM
   c.router_hidden = 8;
   c.router_temperature = 0.8f;
   c.renormalize_gates = renorm;
+  c.load_balance = balance;
   c.attention = attention;
   c.routing = routing;
   c.horizon = 3;
@@ -117,13 +119,14 @@ struct Mode {
   models::RoutingMode routing;
   models::AttentionMode attention;
   bool renorm;
+  models::LoadBalance balance = models::LoadBalance::kTokens;
 };
 
 class ModelGrad : public ::testing::TestWithParam<Mode> {};
 
 TEST_P(ModelGrad, EveryParameterTensorMatchesFiniteDifferences) {
   const Mode m = GetParam();
-  const models::ModelConfig cfg = small_config(m.routing, m.attention, m.renorm);
+  const models::ModelConfig cfg = small_config(m.routing, m.attention, m.renorm, m.balance);
   auto params = params_for<double>(cfg, 7);
   const Batch batch = make_batch(cfg, 4, 11);
   ModelCore<double> core(cfg);
@@ -175,7 +178,9 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(Mode{models::RoutingMode::kSkill, models::AttentionMode::kBlock, false},
                       Mode{models::RoutingMode::kNoise, models::AttentionMode::kCausal, true},
                       Mode{models::RoutingMode::kDense, models::AttentionMode::kFull, false},
-                      Mode{models::RoutingMode::kSkill, models::AttentionMode::kFull, true}));
+                      Mode{models::RoutingMode::kSkill, models::AttentionMode::kFull, true},
+                      Mode{models::RoutingMode::kSkill, models::AttentionMode::kBlock, false,
+                           models::LoadBalance::kContextAndChunks}));
 
 TEST(TrainModel, ResultDoesNotDependOnThreadCount) {
   const models::ModelConfig cfg =

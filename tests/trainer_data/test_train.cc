@@ -141,6 +141,38 @@ TEST(Train, FreezeExpertsKeepsEverythingButSkillAndRouter) {
   }
 }
 
+// Fine-tuning with other loss settings (a load-balancing variant, its weight, n_exec) starts
+// from the checkpoint; a checkpoint of another network is refused before any step.
+TEST(Train, InitFromAcceptsOtherLossSettingsButNotAnotherNetwork) {
+  const Data d = make_data("train_init_from");
+  TrainOptions base = options(d, d.dir + "/base");
+  base.steps = 2;
+  train(base);
+  models::ModelConfig cfg = models::load_config("tiny");
+  cfg.load_balance = models::LoadBalance::kContextAndChunks;
+  cfg.lambda_lb = 0.5f;
+  cfg.n_exec = 2;
+  models::save_config(cfg, d.dir + "/loss_variant.json");
+  TrainOptions ft = options(d, d.dir + "/ft");
+  ft.config = d.dir + "/loss_variant.json";
+  ft.steps = 2;
+  ft.init_from = d.dir + "/base/" + kCheckpointFile;
+  EXPECT_TRUE(train(ft).completed);
+  EXPECT_EQ(models::read_checkpoint(d.dir + "/ft/" + kCheckpointFile).config.load_balance,
+            models::LoadBalance::kContextAndChunks);
+  cfg.router_hidden *= 2;
+  models::save_config(cfg, d.dir + "/other_network.json");
+  TrainOptions bad = options(d, d.dir + "/bad");
+  bad.config = d.dir + "/other_network.json";
+  bad.init_from = ft.init_from;
+  try {
+    train(bad);
+    FAIL() << "a checkpoint of another network was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("differs from --config"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Train, TimeLimitStopsAndSavesThenResumes) {
   const Data d = make_data("train_time");
   TrainOptions o = options(d, d.dir + "/run");

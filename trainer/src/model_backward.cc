@@ -89,8 +89,7 @@ void backward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Ne
       std::vector<ExpertGrads<T>> eg(E);
       for (int e = 0; e < E; ++e) eg[e] = {grad(Lg.experts[e].fc1), grad(Lg.experts[e].fc2)};
       MoeDispatch<T>::backward(L.experts, lt.gate, lt.moe, dh, eg, dxn, dgate, s.a);
-      dp.resize(T_all, E);
-      dp.rowwise() = up.dp_lb[l];
+      dp = up.dp_lb[l];
       TopKGate<T>::backward(lt.gate, T(cfg.router_temperature), cfg.renormalize_gates, dgate, &dp,
                             dpsi_full, s.b);
       if (up.dpsi[l].size() > 0) dpsi_full += up.dpsi[l];

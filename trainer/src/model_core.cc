@@ -69,6 +69,13 @@ void check_batch(const models::ModelConfig& cfg, const Batch& b) {
   }
 }
 
+// A group of routing decisions L_lb balances: tokens [begin, end) of every sample, its term
+// weighted by `weight` (docs/model.md §10).
+struct BalanceGroup {
+  int begin, end;
+  double weight;
+};
+
 }  // namespace
 
 template <class T>
@@ -114,6 +121,31 @@ struct ModelCore<T>::State {
   }
 
   LossTerms losses(const Batch& batch, bool want_grads);
+
+  // weight * E sum_e f_e P_e of layer l over the group's tokens; *coef = its gradient on each
+  // of those tokens' p (times lambda_lb / L). Broadcast action tokens are identical rows, so
+  // the chunk group's f_e and P_e equal those of one row per chunk.
+  double balance_term(const BalanceGroup& g, int l, int B, RowVec<T>* coef) const {
+    const int E = cfg.n_experts, L = cfg.n_layers, n = g.end - g.begin;
+    std::vector<double> count(E, 0.0), psum(E, 0.0);
+    for (int i = 0; i < B; ++i) {
+      const auto& gt = tapes[i].layers[l].gate;
+      for (int t = g.begin; t < g.end; ++t) {
+        for (int e = 0; e < E; ++e) {
+          count[e] += gt.kept[static_cast<size_t>(t) * E + e];
+          psum[e] += static_cast<double>(gt.p(t, e));
+        }
+      }
+    }
+    double lb = 0;
+    coef->resize(E);
+    for (int e = 0; e < E; ++e) {
+      const double f = count[e] / (static_cast<double>(B) * n * cfg.top_k);
+      lb += E * f * psum[e] / (static_cast<double>(B) * n);
+      (*coef)[e] = T(g.weight * cfg.lambda_lb * E * f / (static_cast<double>(L) * B * n));
+    }
+    return g.weight * lb;
+  }
 };
 
 template <class T>
@@ -133,32 +165,32 @@ LossTerms ModelCore<T>::State::losses(const Batch& batch, bool want_grads) {
     up[i].deps_hat = diff * scale;
     up[i].dz.setZero(1, U);
     up[i].dpsi.assign(L, Mat<T>());
-    up[i].dp_lb.assign(L, RowVec<T>::Zero(E));
+    up[i].dp_lb.assign(L, Mat<T>::Zero(Tt, E));
   }
   out.diff = sq / (static_cast<double>(B) * H * A);
 
-  // L_lb: f_e (no gradient) and P_e per layer.
+  // L_lb: f_e (no gradient) and P_e per layer, over every token or per group
+  // (docs/model.md §10, load_balance).
   if (cfg.has_moe()) {
+    const int Tc = cfg.context_tokens();
+    const bool split = cfg.load_balance == models::LoadBalance::kContextAndChunks;
     for (int l = 0; l < L; ++l) {
-      std::vector<double> count(E, 0.0), psum(E, 0.0);
+      const BalanceGroup all{0, Tt, 1.0};
+      const BalanceGroup ctx{0, Tc, 0.5}, chunk{Tc, Tt, 0.5};
+      RowVec<T> coef_ctx, coef_act;
+      if (split) {
+        out.lb += balance_term(ctx, l, B, &coef_ctx) / L;
+        // The H action tokens share the chunk row's gates: the group counts each chunk once.
+        out.lb += balance_term(chunk, l, B, &coef_act) / L;
+      } else {
+        out.lb += balance_term(all, l, B, &coef_ctx) / L;
+        coef_act = coef_ctx;
+      }
       for (int i = 0; i < B; ++i) {
-        const auto& gt = tapes[i].layers[l].gate;
-        for (int t = 0; t < Tt; ++t) {
-          for (int e = 0; e < E; ++e) {
-            count[e] += gt.kept[static_cast<size_t>(t) * E + e];
-            psum[e] += static_cast<double>(gt.p(t, e));
-          }
-        }
+        up[i].dp_lb[l].resize(Tt, E);
+        up[i].dp_lb[l].topRows(Tc).rowwise() = coef_ctx;
+        up[i].dp_lb[l].bottomRows(Tt - Tc).rowwise() = coef_act;
       }
-      double lb = 0;
-      RowVec<T> coef(E);
-      for (int e = 0; e < E; ++e) {
-        const double f = count[e] / (static_cast<double>(B) * Tt * cfg.top_k);
-        lb += E * f * psum[e] / (static_cast<double>(B) * Tt);
-        coef[e] = T(cfg.lambda_lb * E * f / (static_cast<double>(L) * B * Tt));
-      }
-      out.lb += lb / L;
-      for (int i = 0; i < B; ++i) up[i].dp_lb[l] = coef;
     }
   }
 

@@ -121,10 +121,10 @@ struct Scratch {
 // Upstream gradients of one sample from the batch-level losses.
 template <class T>
 struct SampleUpstream {
-  Mat<T> deps_hat;               // [H, A]
-  Mat<T> dz;                     // [1, U]
-  std::vector<Mat<T>> dpsi;      // per layer [T, E] (empty matrix: none)
-  std::vector<RowVec<T>> dp_lb;  // per layer [E], the same for every token
+  Mat<T> deps_hat;            // [H, A]
+  Mat<T> dz;                  // [1, U]
+  std::vector<Mat<T>> dpsi;   // per layer [T, E] (empty matrix: none)
+  std::vector<Mat<T>> dp_lb;  // per layer [T, E]: dL_lb/dp of every token
 };
 
 template <class T>

@@ -13,6 +13,7 @@ CONFIG_DIR = os.path.join(REPO_ROOT, "models", "configs")
 ATTENTION = ("block", "causal", "full")
 ROUTING = ("skill", "noise", "dense")
 SCHEDULES = ("squaredcos_cap_v2", "linear")
+LOAD_BALANCE = ("tokens", "context_and_chunks")
 
 
 class ConfigError(ValueError):
@@ -59,6 +60,7 @@ class ModelConfig:
     contrastive_temperature: float = _f32(0.1)
     keep_ratio: float = _f32(0.1)
     intra_layers: object = "all"  # "all" or a sorted tuple of layer indices
+    load_balance: str = "tokens"
 
     # Derived sizes, as in config.h.
     @property
@@ -164,10 +166,11 @@ def from_dict(j):
             if not isinstance(v, bool):
                 _bad(k, "must be true or false")
             c.renormalize_gates = v
-        elif k in ("attention", "routing", "schedule"):
+        elif k in ("attention", "routing", "schedule", "load_balance"):
             if not isinstance(v, str):
                 _bad(k, "must be a string")
-            allowed = {"attention": ATTENTION, "routing": ROUTING, "schedule": SCHEDULES}[k]
+            allowed = {"attention": ATTENTION, "routing": ROUTING, "schedule": SCHEDULES,
+                       "load_balance": LOAD_BALANCE}[k]
             if v not in allowed:
                 if k == "schedule":
                     _bad(k, "must be squaredcos_cap_v2 or linear")
@@ -265,6 +268,8 @@ def validate(c):
         fail("routing", "unknown mode")
     if c.schedule not in SCHEDULES:
         fail("schedule", "unknown schedule")
+    if c.load_balance not in LOAD_BALANCE:
+        fail("load_balance", "unknown mode")
     return c
 
 

@@ -53,14 +53,25 @@ def intra_cl(cfg, logits, w):
     return torch.stack(terms).mean() if terms else None
 
 
+def _balance(cfg, p, k):
+    """E sum_e f_e P_e over the rows of p, k [N, E]."""
+    f = k.to(p.dtype).sum(0) / (k.shape[0] * cfg.top_k)  # a count: carries no gradient
+    return p.shape[-1] * (f * p.mean(0)).sum()
+
+
 def load_balance(cfg, probs, kept):
-    """E sum_e f_e P_e per layer over all B*T tokens, averaged over layers."""
+    """Per layer over all B*T tokens (`load_balance: tokens`), or the mean of the context
+    tokens' term and the chunk rows' term (`context_and_chunks`); averaged over layers."""
     terms = []
+    Tc = cfg.context_tokens
     for p, k in zip(probs, kept):
         E = p.shape[-1]
-        p2, k2 = p.reshape(-1, E), k.reshape(-1, E)
-        f = k2.to(p.dtype).sum(0) / (k2.shape[0] * cfg.top_k)  # a count: carries no gradient
-        terms.append(E * (f * p2.mean(0)).sum())
+        if cfg.load_balance == "context_and_chunks":
+            # Every action token carries its chunk row's gates: one row per chunk suffices.
+            terms.append(0.5 * (_balance(cfg, p[:, :Tc].reshape(-1, E), k[:, :Tc].reshape(-1, E))
+                                + _balance(cfg, p[:, Tc], k[:, Tc])))
+        else:
+            terms.append(_balance(cfg, p.reshape(-1, E), k.reshape(-1, E)))
     return torch.stack(terms).mean() if terms else None
 
 

@@ -23,6 +23,9 @@ enum class AttentionMode : uint8_t { kBlock = 0, kCausal = 1, kFull = 2 };
 enum class RoutingMode : uint8_t { kSkill = 0, kNoise = 1, kDense = 2 };
 
 enum class NoiseSchedule : uint8_t { kSquaredCosCapV2 = 0, kLinear = 1 };
+// Which routing decisions L_lb balances (docs/model.md §10): every token's together, or the
+// context tokens and the action chunks' rows each on their own.
+enum class LoadBalance : uint8_t { kTokens = 0, kContextAndChunks = 1 };
 
 struct ModelConfig {
   char name[kNameLen] = "unnamed";
@@ -72,6 +75,7 @@ struct ModelConfig {
   float keep_ratio = 0.1f;               // rho
   // Bit l set: IntraCL is applied at layer l. 0 means every layer.
   uint32_t intra_layers_mask = 0;
+  LoadBalance load_balance = LoadBalance::kTokens;
 
   // Derived sizes (not stored in JSON).
   int head_dim() const { return d_model / n_heads; }
@@ -95,8 +99,10 @@ bool validate(const ModelConfig& cfg, char* err, size_t err_len);
 const char* to_string(AttentionMode m);
 const char* to_string(RoutingMode m);
 const char* to_string(NoiseSchedule s);
+const char* to_string(LoadBalance b);
 bool parse_attention(const char* s, AttentionMode* out);
 bool parse_routing(const char* s, RoutingMode* out);
 bool parse_schedule(const char* s, NoiseSchedule* out);
+bool parse_load_balance(const char* s, LoadBalance* out);
 
 }  // namespace smodp::models

@@ -1,0 +1,221 @@
+#!/usr/bin/env python3
+"""Why does routing collapse? Measures a checkpoint's routing on training samples.
+
+For a random set of training samples (teacher-forced: the demonstrations' own observations,
+a random diffusion step and noise per sample, as in training) it reports per layer:
+  - the expert usage f_e and mean probability P_e of the context tokens and of the action
+    chunk's row separately (docs/model.md §10 averages L_lb over both together);
+  - the action chunk's routed sets: how many distinct, their entropy, and the normalised
+    mutual information with the annotated skill and with the skill's verb;
+  - the chunk row's router logits: the spread across samples against the gap between experts
+    (a router whose chunk logits barely move routes every chunk alike);
+  - the router input's norm: h_skill (the chunk row) against the context tokens;
+  - the gradient each loss term sends to the router (norm), and to the chunk row h_skill;
+and, for the skill predictor, the share of samples whose z_hat is nearest to its own label.
+
+    python3 trainer/torch/routing_diagnosis.py --model ckpt.safetensors --data DIR \
+        --annotations DIR/annotations.json --samples 1024 --out diag.json
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from smodp_torch import checkpoint, data, diffusion, losses  # noqa: E402
+from smodp_torch.model import unit  # noqa: E402
+
+VERBS = ("approach", "pick up", "move", "place")
+
+
+def verb_of(label):
+    low = label.lower()
+    for v in VERBS:
+        if low.startswith(v):
+            return v
+    return low.split(" ")[0] if low else "?"
+
+
+def entropy(counts):
+    p = np.asarray(counts, dtype=np.float64)
+    p = p[p > 0] / p.sum()
+    return float(-(p * np.log(p)).sum())
+
+
+def nmi(a, b):
+    """Normalised mutual information I(a;b) / sqrt(H(a) H(b)) of two label sequences."""
+    a, b = np.asarray(a), np.asarray(b)
+    _, ai = np.unique(a, return_inverse=True)
+    _, bi = np.unique(b, return_inverse=True)
+    joint = np.zeros((ai.max() + 1, bi.max() + 1))
+    np.add.at(joint, (ai, bi), 1)
+    ha, hb = entropy(joint.sum(1)), entropy(joint.sum(0))
+    mi = ha + hb - entropy(joint.ravel())
+    return float(mi / math.sqrt(ha * hb)) if ha > 0 and hb > 0 else 0.0
+
+
+def load_batch(ds, ids):
+    items = [ds[int(i)] for i in ids]
+    return {k: torch.from_numpy(np.stack([it[k] for it in items])) for k in items[0]}
+
+
+def term_grads(model, cfg, out, eps, skill, h_skill):
+    """Norm of each loss term's gradient on the routers' parameters and on h_skill."""
+    router_params = [p for layer in model.layers for p in layer.router.parameters()]
+    w = losses.contrast_weights(skill, cfg.keep_ratio)
+    terms = {
+        "diff": ((out["eps_hat"] - eps) ** 2).mean(),
+        "lb": cfg.lambda_lb * losses.load_balance(cfg, out["probs"], out["kept"]),
+        "inter": cfg.lambda_inter * losses.inter_cl(out["z_hat"], skill, w,
+                                                    cfg.contrastive_temperature),
+        "intra": cfg.lambda_intra * losses.intra_cl(cfg, out["logits"], w),
+    }
+    res = {}
+    for name, v in terms.items():
+        g = torch.autograd.grad(v, router_params + [h_skill], retain_graph=True,
+                                allow_unused=True)
+        gr = [x for x in g[:-1] if x is not None]
+        res[name] = {"value": float(v),
+                     "router_grad_norm": float(torch.sqrt(sum((x ** 2).sum() for x in gr)))
+                     if gr else 0.0,
+                     "h_skill_grad_norm": float(g[-1].norm()) if g[-1] is not None else 0.0}
+    return res
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", required=True, help="float32 checkpoint (.safetensors)")
+    ap.add_argument("--data", nargs="+", required=True, help="HDF5 files or directories")
+    ap.add_argument("--annotations", required=True)
+    ap.add_argument("--samples", type=int, default=1024)
+    ap.add_argument("--batch", type=int, default=32, help="batch for the loss gradients")
+    ap.add_argument("--control-hz", type=float, default=20.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", help="write the measures as JSON here")
+    args = ap.parse_args(argv)
+    torch.manual_seed(args.seed)
+    model, _ = checkpoint.load_model(args.model)
+    cfg = model.cfg
+    if not cfg.has_moe:
+        raise SystemExit("routing_diagnosis: the checkpoint has no router (routing: dense)")
+    with open(args.annotations) as f:
+        ann = json.load(f)
+    index = data.Index(cfg, data.data_files(args.data), ann, args.control_hz)
+    ds = data.StreamDataset(index)
+    rng = np.random.default_rng(args.seed)
+    ids = rng.choice(len(index), size=min(args.samples, len(index)), replace=False)
+    labels = [index.labels[index.step_skill[i]] for i in ids]
+    stats = {k: np.asarray(getattr(model.norm, k).detach()) for k in
+             ("action_min", "action_max")}
+    ab = torch.from_numpy(diffusion.alphas_cumprod(cfg)).float()
+    Tc, H, E, k = cfg.context_tokens, cfg.horizon, cfg.n_experts, cfg.top_k
+
+    sets = [[] for _ in range(cfg.n_layers)]
+    acc = {"f_ctx": np.zeros((cfg.n_layers, E)), "f_chunk": np.zeros((cfg.n_layers, E)),
+           "p_ctx": np.zeros((cfg.n_layers, E)), "p_chunk": np.zeros((cfg.n_layers, E)),
+           "logit_chunk": [[] for _ in range(cfg.n_layers)],
+           "norm_ctx": np.zeros(cfg.n_layers), "norm_h_skill": 0.0, "n": 0}
+    z_correct = 0
+    table = torch.from_numpy(index.skills).float()
+    grads = []
+    for start in range(0, len(ids), args.batch):
+        chunk_ids = ids[start:start + args.batch]
+        b = load_batch(ds, chunk_ids)
+        B = len(chunk_ids)
+        eps = torch.randn(B, H, cfg.action_dim)
+        t = torch.randint(0, cfg.train_steps, (B,))
+        x0 = data.normalize_actions(b["actions"], stats)
+        a = ab[t]
+        x_t = a.sqrt()[:, None, None] * x0 + (1 - a).sqrt()[:, None, None] * eps
+        # The forward of model.py, with the chunk row h_skill kept for its gradient.
+        c_tok = model.encode_context(b["images"].float(), b["proprio"], b["goal"])
+        z_hat = model.predict_skill(c_tok)
+        h_skill = model.cond.z(z_hat)
+        h_skill.retain_grad()
+        out = forward_from(model, c_tok, z_hat, h_skill, x_t, t, acc)
+        pred = (unit(z_hat.detach()) @ table.T).argmax(1).numpy()
+        truth = index.step_skill[chunk_ids]
+        z_correct += int((pred == truth).sum())
+        acc["norm_h_skill"] += float(h_skill.detach().norm(dim=1).sum())
+        acc["n"] += B
+        for l, kept in enumerate(out["kept"]):
+            kc = kept[:, Tc].numpy()  # the chunk row (broadcast to every action token)
+            sets[l].extend(tuple(np.flatnonzero(r)) for r in kc)
+        if len(grads) < 8 and B == args.batch:
+            grads.append(term_grads(model, cfg, out, eps, b["skill"].float(), h_skill))
+    n = acc["n"]
+    verbs = [verb_of(s) for s in labels]
+    report = {"model": args.model, "samples": n, "skills": len(index.labels),
+              "skill_predictor_accuracy": z_correct / n,
+              "chance": 1.0 / len(index.labels),
+              "h_skill_norm": acc["norm_h_skill"] / n, "layers": []}
+    for l in range(cfg.n_layers):
+        s = [",".join(map(str, x)) for x in sets[l]]
+        uniq, counts = np.unique(s, return_counts=True)
+        lg = np.concatenate(acc["logit_chunk"][l])  # [n, E]
+        mean = lg.mean(0)
+        report["layers"].append({
+            "layer": l,
+            "f_ctx": (acc["f_ctx"][l] / (n * Tc * k)).round(4).tolist(),
+            "f_chunk": (acc["f_chunk"][l] / (n * k)).round(4).tolist(),
+            "p_ctx": (acc["p_ctx"][l] / (n * Tc)).round(4).tolist(),
+            "p_chunk": (acc["p_chunk"][l] / n).round(4).tolist(),
+            "chunk_sets": {u: int(c) for u, c in zip(uniq, counts)},
+            "chunk_set_entropy_bits": entropy(counts) / math.log(2),
+            "nmi_skill": nmi(labels, s), "nmi_verb": nmi(verbs, s),
+            "chunk_logit_mean": mean.round(3).tolist(),
+            "chunk_logit_std_across_samples": lg.std(0).round(3).tolist(),
+            "chunk_logit_gap_top2_to_rest": float(np.sort(mean)[-2] - np.sort(mean)[-3]),
+            "context_token_norm": acc["norm_ctx"][l] / (n * Tc),
+        })
+    report["loss_term_gradients"] = {
+        name: {m: float(np.median([g[name][m] for g in grads])) for m in grads[0][name]}
+        for name in grads[0]} if grads else {}
+    text = json.dumps(report, indent=1)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+    print(text)
+    return 0
+
+
+def forward_from(model, c_tok, z_hat, h_skill, x_t, t, acc):
+    """model.SMoDP.forward from the context on, accumulating the routing measures."""
+    cfg = model.cfg
+    B, Tc = c_tok.shape[0], cfg.context_tokens
+    c = model.cond.c(z_hat)
+    tau = model.step_embedding(t)
+    chunk_row = h_skill if cfg.routing == "skill" else tau
+    h = torch.cat([c_tok, model.act.embed(x_t) + tau[:, None]], dim=1)
+    out = {"z_hat": z_hat, "logits": [], "probs": [], "kept": []}
+    for l, layer in enumerate(model.layers):
+        y, kk, v = layer.kv(h, c)
+        x = layer.attend(h, y, kk, v, model.mask)
+        T, D = x.shape[1], x.shape[2]
+        psi_ctx = layer.router(x[:, :Tc])
+        psi_chunk = layer.router(chunk_row)
+        psi = torch.cat([psi_ctx, psi_chunk[:, None].expand(B, cfg.horizon, -1)], 1)
+        p, kept, g = layer.gates(psi)
+        out["logits"].append(psi)
+        out["probs"].append(p)
+        out["kept"].append(kept)
+        with torch.no_grad():
+            acc["f_ctx"][l] += kept[:, :Tc].float().sum((0, 1)).numpy()
+            acc["f_chunk"][l] += kept[:, Tc].float().sum(0).numpy()
+            acc["p_ctx"][l] += p[:, :Tc].sum((0, 1)).numpy()
+            acc["p_chunk"][l] += p[:, Tc].sum(0).numpy()
+            acc["logit_chunk"][l].append(psi_chunk.numpy().copy())
+            acc["norm_ctx"][l] += float(x[:, :Tc].norm(dim=2).sum())
+        h = layer.moe(x.reshape(B * T, D), g.reshape(B * T, -1),
+                      kept.reshape(B * T, -1)).reshape(B, T, D)
+    out["eps_hat"] = model.head.out(model.head.norm(h[:, Tc:]))
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())
