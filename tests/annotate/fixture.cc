@@ -77,14 +77,15 @@ void write_fixture(const FixtureFile& f) {
   H5Fclose(file);
 }
 
-FakeVlm::FakeVlm(const std::string& scenario_json, const std::string& dir) {
+FakeVlm::FakeVlm(const std::string& scenario_json, const std::string& dir,
+                 const std::string& script_name) {
   const std::string scenario = dir + "/scenario.json";
   const std::string port_file = dir + "/port";
   log_ = dir + "/requests.jsonl";
   std::ofstream(scenario) << scenario_json;
   std::remove(port_file.c_str());
   std::remove(log_.c_str());
-  const std::string script = std::string(SMODP_SOURCE_DIR) + "/tests/annotate/fake_vlm.py";
+  const std::string script = std::string(SMODP_SOURCE_DIR) + "/tests/annotate/" + script_name;
   pid_ = fork();
   if (pid_ == 0) {
     execl("/usr/bin/python3", "python3", script.c_str(), "--scenario", scenario.c_str(),
@@ -98,12 +99,12 @@ FakeVlm::FakeVlm(const std::string& scenario_json, const std::string& dir) {
       int status = 0;
       if (waitpid(pid_, &status, WNOHANG) == pid_) {
         pid_ = -1;
-        throw std::runtime_error("fake_vlm.py exited");
+        throw std::runtime_error(script_name + " exited");
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(25));
     }
   }
-  if (port_ == 0) throw std::runtime_error("fake_vlm.py did not start");
+  if (port_ == 0) throw std::runtime_error(script_name + " did not start");
 }
 
 FakeVlm::~FakeVlm() {

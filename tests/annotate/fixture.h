@@ -17,10 +17,12 @@ struct FixtureFile {
 
 void write_fixture(const FixtureFile& f);
 
-// Runs tests/annotate/fake_vlm.py on a free port of 127.0.0.1 until destroyed.
+// Runs tests/annotate/<script> (fake_vlm.py, fake_embedder.py) on a free port of 127.0.0.1
+// until destroyed.
 class FakeVlm {
  public:
-  FakeVlm(const std::string& scenario_json, const std::string& dir);
+  FakeVlm(const std::string& scenario_json, const std::string& dir,
+          const std::string& script = "fake_vlm.py");
   ~FakeVlm();
   std::string endpoint() const { return "http://127.0.0.1:" + std::to_string(port_); }
   // Every request the server saw, one JSON object per line.

@@ -11,6 +11,7 @@ int run_convert(int argc, char** argv);
 int run_inspect(int argc, char** argv);
 int run_verify(int argc, char** argv);
 int run_annotate(int argc, char** argv);
+int run_embed(int argc, char** argv);
 int run_sim(int argc, char** argv);
 int run_eval(int argc, char** argv);
 int run_node(int argc, char** argv);
@@ -28,8 +29,9 @@ const Command* commands(int* count) {
       {"inspect", "describe a .smodp model file (sizes, plan, tasks, skills, provenance)",
        run_inspect},
       {"verify", "check a .smodp model file completely; exit 0 only if valid", run_verify},
-      {"annotate", "segment demonstrations into skills with a vision-language model",
-       run_annotate},
+      {"annotate", "segment demonstrations into skills with a vision-language model", run_annotate},
+      {"embed", "text embeddings of skill labels and instructions from a sentence encoder",
+       run_embed},
       {"sim", "the simulated robot: collect demonstrations, list tasks", run_sim},
       {"eval", "closed-loop success rate of a model on a simulated suite", run_eval},
       {"node", "the policy node: cameras and joint states in, action chunks out over DDS",
