@@ -40,13 +40,26 @@ void ddim_step(double ab_t, double ab_prev, const float* eps, float* x, int n) {
   }
 }
 
-void step_sinusoid(int step, int dim, float* out) {
+namespace {
+
+template <class T>
+void sinusoid_of(int step, int dim, T* out) {
   const int half = dim / 2;
   for (int j = 0; j < half; ++j) {
     const double f = std::exp(-std::log(10000.0) * j / half);
-    out[j] = static_cast<float>(std::sin(step * f));
-    out[half + j] = static_cast<float>(std::cos(step * f));
+    out[j] = static_cast<T>(std::sin(step * f));
+    out[half + j] = static_cast<T>(std::cos(step * f));
   }
+}
+
+}  // namespace
+
+void step_sinusoid(int step, int dim, float* out) {
+  sinusoid_of(step, dim, out);
+}
+
+void step_sinusoid(int step, int dim, double* out) {
+  sinusoid_of(step, dim, out);
 }
 
 uint64_t noise_word(uint64_t seed, uint64_t n) {

@@ -7,6 +7,7 @@
 #include "smodp/trainer/ops_attention.h"
 #include "smodp/trainer/ops_conv.h"
 #include "smodp/trainer/ops_losses.h"
+#include "smodp/trainer/ops_moe.h"
 
 namespace smodp::trainer {
 namespace {
@@ -374,53 +375,86 @@ TEST_F(OpsGrad, MoeDispatchGatheredRows) {
 }
 
 TEST(ContrastiveWeights, KeepsTopMPerRowWithTies) {
-  EXPECT_EQ(contrastive_keep_count(11, 0.1f), 1);  // 0.1f * 10 is not 2
-  EXPECT_EQ(contrastive_keep_count(4, 0.5), 2);
-  EXPECT_EQ(contrastive_keep_count(1, 0.5), 0);
+  EXPECT_EQ(keep_count(0.1f, 11), 1);  // 0.1f * 10 is not 2
+  EXPECT_EQ(keep_count(0.5, 4), 2);
+  EXPECT_EQ(keep_count(0.5, 1), 0);
   M u(4, 2);
-  u << 1, 0, 1, 0, 1, 0, 0, 1;                       // rows 0..2 identical, row 3 orthogonal
-  const M w = contrastive_weights<double>(u, 0.34);  // m = ceil(1.02) = 2
+  u << 1, 0, 1, 0, 1, 0, 0, 1;                    // rows 0..2 identical, row 3 orthogonal
+  const M w = contrast_weights<double>(u, 0.34);  // m = ceil(1.02) = 2
   EXPECT_EQ(w(0, 1), 1.0);
   EXPECT_EQ(w(0, 2), 1.0);
   EXPECT_EQ(w(0, 0), 0.0);
   EXPECT_EQ(w.row(3).sum(), 0.0);
-  const M w1 = contrastive_weights<double>(u, 0.1);  // m = 1: the tie goes to the lower j
+  const M w1 = contrast_weights<double>(u, 0.1);  // m = 1: the tie goes to the lower j
   EXPECT_EQ(w1(2, 0), 1.0);
   EXPECT_EQ(w1(2, 1), 0.0);
 }
 
-TEST_F(OpsGrad, WeightedContrastive) {
-  const int B = 4, n = 3;
-  auto a = randn(rng, B * n), b = randn(rng, B * n);
+TEST_F(OpsGrad, WeightedCe) {
+  const int B = 4;
+  auto lg = randn(rng, B * B);
   M w = M::Zero(B, B);
   w(0, 1) = 0.7;
   w(0, 2) = 0.2;
   w(2, 3) = 0.5;  // rows 1 and 3 have no weight and are left out
-  const double tau = 0.3;
-  auto f = [&] {
-    return weighted_contrastive<double>(as_mat(a, B, n), as_mat(b, B, n), w, tau, nullptr, nullptr);
-  };
-  M da = M::Zero(B, n), db = M::Zero(B, n);
-  const double loss =
-      weighted_contrastive<double>(as_mat(a, B, n), as_mat(b, B, n), w, tau, &da, &db);
+  auto f = [&] { return weighted_ce<double>(as_mat(lg, B, B), w); };
+  M dlg;
+  const double loss = weighted_ce<double>(as_mat(lg, B, B), w, &dlg);
   // By hand for the two rows with weight.
-  const M lg = as_mat(a, B, n) * as_mat(b, B, n).transpose() / tau;
-  auto lsm = [&](int i, int j) { return lg(i, j) - std::log(lg.row(i).array().exp().sum()); };
+  const M l = as_mat(lg, B, B);
+  auto lsm = [&](int i, int j) { return l(i, j) - std::log(l.row(i).array().exp().sum()); };
   const double ref = -0.5 * ((0.7 * lsm(0, 1) + 0.2 * lsm(0, 2)) / 0.9 + lsm(2, 3));
   EXPECT_NEAR(loss, ref, 1e-12);
-  expect_gradient("a", f, a, as_vec(da));
-  expect_gradient("b", f, b, as_vec(db));
-  EXPECT_EQ(weighted_contrastive<double>(as_mat(a, B, n), as_mat(b, B, n), M::Zero(B, B), tau,
-                                         nullptr, nullptr),
-            0.0);
+  expect_gradient("logits", f, lg, as_vec(dlg));
+  M none;
+  EXPECT_EQ(weighted_ce<double>(as_mat(lg, B, B), M::Zero(B, B), &none), 0.0);
+  EXPECT_EQ(none.size(), 0);
 }
 
-TEST_F(OpsGrad, Mse) {
-  auto p = randn(rng, 6), t = randn(rng, 6);
-  auto f = [&] { return mse<double>(as_mat(p, 2, 3), as_mat(t, 2, 3), nullptr); };
-  M d;
-  mse<double>(as_mat(p, 2, 3), as_mat(t, 2, 3), &d);
-  expect_gradient("pred", f, p, as_vec(d));
+// The contrastive terms chain norm(.), <a_i, b_j> / tau and weighted_ce; the gradient reaches
+// the un-normalised z_hat (InterCL) and both sides of <r_i, r_j> (IntraCL).
+TEST_F(OpsGrad, ContrastiveTerms) {
+  const int B = 4, n = 3;
+  auto z = randn(rng, B * n), u = randn(rng, B * n);
+  M un = as_mat(u, B, n);
+  for (int i = 0; i < B; ++i) un.row(i).normalize();
+  M w = M::Zero(B, B);
+  w(0, 1) = 0.7;
+  w(0, 2) = 0.2;
+  w(2, 3) = 0.5;
+  const double tau = 0.3;
+  auto f_inter = [&] { return inter_cl<double>(as_mat(z, B, n), un, w, tau); };
+  M dz;
+  const double inter = inter_cl<double>(as_mat(z, B, n), un, w, tau, &dz);
+  M zn = as_mat(z, B, n);
+  for (int i = 0; i < B; ++i) zn.row(i).normalize();
+  EXPECT_NEAR(inter, weighted_ce<double>(zn * un.transpose() / tau, w), 1e-12);
+  expect_gradient("z_hat", f_inter, z, as_vec(dz));
+
+  models::ModelConfig cfg;
+  cfg.intra_layers_mask = 1;  // layer 0 only
+  cfg.contrastive_temperature = static_cast<float>(tau);
+  cfg.lambda_intra = 1.0f;
+  auto f_intra = [&] { return intra_cl<double>(cfg, {as_mat(z, B, n)}, w); };
+  std::vector<M> dr;
+  intra_cl<double>(cfg, {as_mat(z, B, n)}, w, &dr);
+  expect_gradient("psi", f_intra, z, as_vec(dr[0]));
+}
+
+TEST_F(OpsGrad, Diffusion) {
+  auto p = randn(rng, 12);
+  const std::vector<float> eps = {0.1f, -0.2f, 0.3f, 0.4f, -0.5f, 0.6f,
+                                  0.7f, 0.8f,  0.9f, -1.f, 1.1f,  1.2f};
+  auto run = [&](std::vector<M>* d) {
+    const M a = as_mat(p, 2, 3), b = as_mat(std::vector<double>(p.begin() + 6, p.end()), 2, 3);
+    return diffusion<double>({&a, &b}, eps, d);
+  };
+  std::vector<M> d;
+  run(&d);
+  std::vector<double> grad(as_vec(d[0]));
+  for (double v : as_vec(d[1])) grad.push_back(v);
+  expect_gradient(
+      "eps_hat", [&] { return run(nullptr); }, p, grad);
 }
 
 }  // namespace

@@ -118,86 +118,69 @@ struct ModelCore<T>::State {
 
 template <class T>
 LossTerms ModelCore<T>::State::losses(const Batch& batch, bool want_grads) {
-  const int B = batch.size, H = cfg.horizon, A = cfg.action_dim, U = cfg.text_dim;
-  const int L = cfg.n_layers, E = cfg.n_experts, Tt = cfg.total_tokens();
+  const int B = batch.size, U = cfg.text_dim, L = cfg.n_layers, E = cfg.n_experts;
   LossTerms out;
   up.resize(B);
-
-  // L_diff.
-  double sq = 0;
-  const T scale = T(2) / T(static_cast<double>(B) * H * A);
   for (int i = 0; i < B; ++i) {
-    CMatMap<float> eps(batch.eps.data() + static_cast<size_t>(i) * H * A, H, A);
-    const Mat<T> diff = tapes[i].eps_hat - eps.template cast<T>();
-    sq += static_cast<double>(diff.squaredNorm());
-    up[i].deps_hat = diff * scale;
     up[i].dz.setZero(1, U);
     up[i].dpsi.assign(L, Mat<T>());
     up[i].dp_lb.assign(L, RowVec<T>::Zero(E));
   }
-  out.diff = sq / (static_cast<double>(B) * H * A);
 
-  // L_lb: f_e (no gradient) and P_e per layer.
+  std::vector<const Mat<T>*> eps_hat(B);
+  for (int i = 0; i < B; ++i) eps_hat[i] = &tapes[i].eps_hat;
+  std::vector<Mat<T>> deps_hat;
+  out.diff = diffusion<T>(eps_hat, batch.eps, &deps_hat);
+  for (int i = 0; i < B; ++i) up[i].deps_hat = std::move(deps_hat[i]);
+
   if (cfg.has_moe()) {
+    std::vector<std::vector<const Mat<T>*>> probs(L, std::vector<const Mat<T>*>(B));
+    std::vector<std::vector<const uint8_t*>> kept(L, std::vector<const uint8_t*>(B));
     for (int l = 0; l < L; ++l) {
-      std::vector<double> count(E, 0.0), psum(E, 0.0);
       for (int i = 0; i < B; ++i) {
-        const auto& gt = tapes[i].layers[l].gate;
-        for (int t = 0; t < Tt; ++t) {
-          for (int e = 0; e < E; ++e) {
-            count[e] += gt.kept[static_cast<size_t>(t) * E + e];
-            psum[e] += static_cast<double>(gt.p(t, e));
-          }
-        }
+        probs[l][i] = &tapes[i].layers[l].gate.p;
+        kept[l][i] = tapes[i].layers[l].gate.kept.data();
       }
-      double lb = 0;
-      RowVec<T> coef(E);
-      for (int e = 0; e < E; ++e) {
-        const double f = count[e] / (static_cast<double>(B) * Tt * cfg.top_k);
-        lb += E * f * psum[e] / (static_cast<double>(B) * Tt);
-        coef[e] = T(cfg.lambda_lb * E * f / (static_cast<double>(L) * B * Tt));
-      }
-      out.lb += lb / L;
-      for (int i = 0; i < B; ++i) up[i].dp_lb[l] = coef;
+    }
+    std::vector<RowVec<T>> dprobs;
+    out.lb = load_balance<T>(cfg, probs, kept, &dprobs);
+    for (int l = 0; l < L; ++l) {
+      for (int i = 0; i < B; ++i) up[i].dp_lb[l] = dprobs[l];
     }
   }
 
-  // Contrastive weights from the skill labels' unit embeddings (used as given).
+  // The skill labels' unit embeddings, used as given.
   const Mat<T> u = CMatMap<float>(batch.skill.data(), B, U).template cast<T>();
-  const Mat<T> w = contrastive_weights<T>(u, cfg.keep_ratio);
-  const T tau = T(cfg.contrastive_temperature);
+  const Mat<T> w = contrast_weights<T>(u, cfg.keep_ratio);
 
-  // L_interCL on norm(z_hat).
   {
-    Mat<T> z(B, U), zn, dzn = Mat<T>::Zero(B, U), dz;
-    for (int i = 0; i < B; ++i) z.row(i) = tapes[i].z.row(0);
-    std::vector<T> norms;
-    RowNormalize<T>::forward(z, zn, norms);
-    out.inter = static_cast<double>(weighted_contrastive<T>(zn, u, w, tau, &dzn, nullptr));
+    Mat<T> z_hat(B, U), dz_hat;
+    for (int i = 0; i < B; ++i) z_hat.row(i) = tapes[i].z.row(0);
+    out.inter =
+        static_cast<double>(inter_cl<T>(z_hat, u, w, T(cfg.contrastive_temperature),
+                                        want_grads ? &dz_hat : nullptr, T(cfg.lambda_inter)));
     if (want_grads) {
-      RowNormalize<T>::backward(zn, norms, dzn * T(cfg.lambda_inter), dz);
-      for (int i = 0; i < B; ++i) up[i].dz = dz.row(i);
+      for (int i = 0; i < B; ++i) up[i].dz = dz_hat.row(i);
     }
   }
 
-  // L_intraCL on norm(vec(Psi^l)), averaged over the chosen layers.
   if (cfg.has_moe()) {
-    int chosen = 0;
-    for (int l = 0; l < L; ++l) chosen += cfg.intra_layer(l);
-    for (int l = 0; l < L && chosen > 0; ++l) {
+    const int n = cfg.total_tokens() * E;
+    std::vector<Mat<T>> logits(L);
+    for (int l = 0; l < L; ++l) {
       if (!cfg.intra_layer(l)) continue;
-      Mat<T> r(B, Tt * E), rn, drn = Mat<T>::Zero(B, Tt * E), dr;
+      logits[l].resize(B, n);
       for (int i = 0; i < B; ++i) {
-        r.row(i) = Eigen::Map<const RowVec<T>>(tapes[i].layers[l].psi_full.data(), Tt * E);
+        logits[l].row(i) = Eigen::Map<const RowVec<T>>(tapes[i].layers[l].psi_full.data(), n);
       }
-      std::vector<T> norms;
-      RowNormalize<T>::forward(r, rn, norms);
-      out.intra +=
-          static_cast<double>(weighted_contrastive<T>(rn, rn, w, tau, &drn, &drn)) / chosen;
-      if (want_grads) {
-        RowNormalize<T>::backward(rn, norms, drn * T(cfg.lambda_intra / chosen), dr);
+    }
+    std::vector<Mat<T>> dlogits;
+    out.intra = intra_cl<T>(cfg, logits, w, want_grads ? &dlogits : nullptr);
+    if (want_grads) {
+      for (int l = 0; l < L; ++l) {
+        if (dlogits[l].size() == 0) continue;
         for (int i = 0; i < B; ++i) {
-          up[i].dpsi[l] = Eigen::Map<const Mat<T>>(dr.row(i).data(), Tt, E);
+          up[i].dpsi[l] = Eigen::Map<const Mat<T>>(dlogits[l].row(i).data(), cfg.total_tokens(), E);
         }
       }
     }

@@ -1,8 +1,11 @@
-// The parameter views and the forward pass of one sample (docs/model.md §1-§8).
+// The parameter views and the forward pass of one sample (docs/model.md §1-§8). Each stage is
+// one function named like the runtime's executor stage (runtime/src/exec_*.cc) that computes
+// the same equation; docs/model.md's table of implementations lists them side by side.
 #include <cmath>
 #include <cstdio>
 
 #include "model_net.h"
+#include "smodp/models/diffusion.h"
 #include "smodp/models/normalize.h"
 
 namespace smodp::trainer::detail {
@@ -131,13 +134,26 @@ template <class T>
 void conv_gn_relu(const ConvParams<T>& cp, const AffineParams<T>& np, int groups, int stride,
                   int side, const Mat<T>& x, typename GroupNorm<T>::Cache& nc, Mat<T>& y,
                   Scratch<T>& s) {
-  Conv3x3<T>::forward(cp, stride, side, x, s.a, s.col);
-  GroupNorm<T>::forward(np, groups, s.a, y, nc);
+  Conv3x3<T>::forward(cp, stride, side, x, s.conv_out, s.col);
+  GroupNorm<T>::forward(np, groups, s.conv_out, y, nc);
   Relu<T>::forward_inplace(y);
 }
 
+// §1, one image: uint8-valued HWC pixels to normalised CHW. Not models::normalize_pixel: that
+// multiplies by 1/255 and divides by the std where this divides and multiplies by 1/std, so
+// the last bit differs, and every checkpoint trained so far was trained on this rounding.
 template <class T>
-void vision_forward(const models::ModelConfig& cfg, const Net<T>& net, ImageTape<T>& im,
+void normalize_image(const Net<T>& net, const float* px, int side, Mat<T>& x) {
+  x.resize(3, side * side);
+  for (int c = 0; c < 3; ++c) {
+    const T mean = net.image_mean[c], inv = T(1) / net.image_std[c];
+    for (int p = 0; p < side * side; ++p) x(c, p) = (T(px[p * 3 + c]) / T(255) - mean) * inv;
+  }
+}
+
+// §2: the shared CNN on one normalised image.
+template <class T>
+void vision_encoder(const models::ModelConfig& cfg, const Net<T>& net, ImageTape<T>& im,
                     Scratch<T>& s) {
   const int G = cfg.gn_groups;
   int side = cfg.image_size;
@@ -149,8 +165,8 @@ void vision_forward(const models::ModelConfig& cfg, const Net<T>& net, ImageTape
     auto& st = im.stages[i];
     const auto& ps = net.stages[i];
     conv_gn_relu(ps.conv1, ps.norm1, G, 1, side, *y, st.n1, st.r, s);
-    Conv3x3<T>::forward(ps.conv2, 1, side, st.r, s.a, s.col);
-    GroupNorm<T>::forward(ps.norm2, G, s.a, st.y_mid, st.n2);
+    Conv3x3<T>::forward(ps.conv2, 1, side, st.r, s.conv_out, s.col);
+    GroupNorm<T>::forward(ps.norm2, G, s.conv_out, st.y_mid, st.n2);
     st.y_mid += *y;
     Relu<T>::forward_inplace(st.y_mid);
     y = &st.y_mid;
@@ -162,135 +178,191 @@ void vision_forward(const models::ModelConfig& cfg, const Net<T>& net, ImageTape
   }
 }
 
-}  // namespace
-
+// §1-§2: every image of sample i normalised, encoded, pooled to g x g cells and projected to
+// its tokens plus its view's embedding: the first V Nf g^2 rows of C (before ctx.pos).
 template <class T>
-void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
-                    const double* alphas_cumprod, SampleTape<T>& tp, Scratch<T>& s) {
+void encode_images(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
+                   SampleTape<T>& tp, Scratch<T>& s) {
   const int D = cfg.d_model, S = cfg.image_size, M = cfg.n_views * cfg.n_frames;
-  const int g = cfg.pool_grid(), g2 = g * g, Tc = cfg.context_tokens(), H = cfg.horizon;
-  const int A = cfg.action_dim, P = cfg.proprio_dim, U = cfg.text_dim, E = cfg.n_experts;
-  const int T_all = cfg.total_tokens();
-
-  // §1-§2: normalised images through the shared CNN, pooled to g x g tokens each.
+  const int g = cfg.pool_grid(), g2 = g * g;
   tp.images.resize(M);
   tp.pooled.resize(M * g2, cfg.cnn_out_channels());
   const size_t img_px = static_cast<size_t>(S) * S * 3;
   for (int m = 0; m < M; ++m) {
     ImageTape<T>& im = tp.images[m];
-    const float* px = batch.images.data() + (static_cast<size_t>(i) * M + m) * img_px;
-    im.x.resize(3, S * S);
-    for (int c = 0; c < 3; ++c) {
-      const T mean = net.image_mean[c], inv = T(1) / net.image_std[c];
-      for (int p = 0; p < S * S; ++p) im.x(c, p) = (T(px[p * 3 + c]) / T(255) - mean) * inv;
-    }
-    vision_forward(cfg, net, im, s);
+    normalize_image(net, batch.images.data() + (static_cast<size_t>(i) * M + m) * img_px, S, im.x);
+    vision_encoder(cfg, net, im, s);
     const Mat<T>& feat = cfg.cnn_stages > 0 ? im.stages.back().y_mid : im.y0;
-    AvgPoolTokens<T>::forward(feat, cfg.feature_size(), g, s.b);
-    tp.pooled.middleRows(m * g2, g2) = s.b;
+    AvgPoolTokens<T>::forward(feat, cfg.feature_size(), g, s.cells);
+    tp.pooled.middleRows(m * g2, g2) = s.cells;
   }
-
-  // §3: context tokens.
-  tp.ctx.resize(Tc, D);
-  Linear<T>::forward(net.vision_proj, tp.pooled, s.a);
+  tp.ctx.resize(cfg.context_tokens(), D);
+  Linear<T>::forward(net.vision_proj, tp.pooled, s.proj);
   for (int m = 0; m < M; ++m) {
     const int v = m / cfg.n_frames;
-    tp.ctx.middleRows(m * g2, g2) = s.a.middleRows(m * g2, g2).rowwise() +
+    tp.ctx.middleRows(m * g2, g2) = s.proj.middleRows(m * g2, g2).rowwise() +
                                     Eigen::Map<const RowVec<T>>(net.view_embed + v * D, D);
   }
+}
+
+// §3: the proprio and goal tokens after the vision tokens, then C = tokens + ctx.pos.
+template <class T>
+void context_tokens(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
+                    SampleTape<T>& tp, Scratch<T>& s) {
+  const int P = cfg.proprio_dim, U = cfg.text_dim, Tv = cfg.vision_tokens();
   tp.pn.resize(1, P);
   for (int j = 0; j < P; ++j) {
-    const T sd = net.proprio_std[j];
-    tp.pn(0, j) = (T(batch.proprio[static_cast<size_t>(i) * P + j]) - net.proprio_mean[j]) /
-                  (sd < T(models::kMinProprioStd) ? T(1) : sd);
+    tp.pn(0, j) = models::normalize_proprio(T(batch.proprio[static_cast<size_t>(i) * P + j]),
+                                            net.proprio_mean[j], net.proprio_std[j]);
   }
-  Linear<T>::forward(net.ctx_proprio, tp.pn, s.a);
-  tp.ctx.row(M * g2) = s.a.row(0);
+  Linear<T>::forward(net.ctx_proprio, tp.pn, s.proj);
+  tp.ctx.row(Tv) = s.proj.row(0);
   tp.goal.resize(1, U);
   for (int j = 0; j < U; ++j) tp.goal(0, j) = T(batch.goal[static_cast<size_t>(i) * U + j]);
-  Linear<T>::forward(net.ctx_goal, tp.goal, s.a);
-  tp.ctx.row(M * g2 + 1) = s.a.row(0);
-  tp.ctx += CMatMap<T>(net.ctx_pos, Tc, D);
+  Linear<T>::forward(net.ctx_goal, tp.goal, s.proj);
+  tp.ctx.row(Tv + 1) = s.proj.row(0);
+  tp.ctx += CMatMap<T>(net.ctx_pos, cfg.context_tokens(), cfg.d_model);
+}
 
-  // §4: skill predictor.
+// §4: z_hat = fc2(GELU(fc1(Wo MHA(q, LN(C))))).
+template <class T>
+void skill_predictor(const models::ModelConfig& cfg, const Net<T>& net, SampleTape<T>& tp) {
   LayerNorm<T>::forward(net.skill_norm, tp.ctx, tp.cn, tp.skill_ln);
-  tp.query = CMatMap<T>(net.skill_query, 1, D);
+  tp.query = CMatMap<T>(net.skill_query, 1, cfg.d_model);
   Linear<T>::forward(net.skill_q, tp.query, tp.sq);
   Linear<T>::forward(net.skill_k, tp.cn, tp.sk);
   Linear<T>::forward(net.skill_v, tp.cn, tp.sv);
   Attention<T>::forward(tp.sq, tp.sk, tp.sv, cfg.n_heads, AttnMask{}, tp.satt, tp.skill_attn);
   Linear<T>::forward(net.skill_o, tp.satt, tp.a);
   Mlp<T>::forward(net.skill_fc1, net.skill_fc2, tp.a, tp.z, tp.skill_ffn);
+}
 
-  // §5: conditioning and the step embedding.
+// §5: c = cond.c(z_hat), h_skill = cond.z(z_hat).
+template <class T>
+void skill_conditioning(const Net<T>& net, SampleTape<T>& tp) {
   Linear<T>::forward(net.cond_c, tp.z, tp.c);
   Linear<T>::forward(net.cond_z, tp.z, tp.h_skill);
-  const int step = batch.t[i];
-  tp.sinus.resize(1, D);
-  const int half = D / 2;
-  for (int j = 0; j < half; ++j) {
-    const double f = std::exp(-std::log(10000.0) * j / half);
-    tp.sinus(0, j) = T(std::sin(step * f));
-    tp.sinus(0, half + j) = T(std::cos(step * f));
-  }
-  Mlp<T>::forward(net.time_fc1, net.time_fc2, tp.sinus, tp.tau, tp.time_mlp);
+}
 
-  // §6: noisy action tokens.
-  const double ab = alphas_cumprod[step];
+// §5: tau(s) = time.fc2(GELU(time.fc1(sinusoid(s)))).
+template <class T>
+void step_embedding(const models::ModelConfig& cfg, const Net<T>& net, int step,
+                    SampleTape<T>& tp) {
+  tp.sinus.resize(1, cfg.d_model);
+  models::step_sinusoid(step, cfg.d_model, tp.sinus.data());
+  Mlp<T>::forward(net.time_fc1, net.time_fc2, tp.sinus, tp.tau, tp.time_mlp);
+}
+
+// §9: x_t = sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps for sample i.
+template <class T>
+void noisy_actions(const models::ModelConfig& cfg, const Batch& batch, int i,
+                   const double* alphas_cumprod, SampleTape<T>& tp) {
+  const int H = cfg.horizon, A = cfg.action_dim;
+  const double ab = alphas_cumprod[batch.t[i]];
   const T ca = T(std::sqrt(ab)), cb = T(std::sqrt(1.0 - ab));
   tp.xt.resize(H, A);
   const size_t off = static_cast<size_t>(i) * H * A;
   for (int r = 0; r < H * A; ++r) {
     tp.xt.data()[r] = ca * T(batch.x0[off + r]) + cb * T(batch.eps[off + r]);
   }
-  Mat<T>& h = s.h;
-  h.resize(T_all, D);
-  h.topRows(Tc) = tp.ctx;
-  Linear<T>::forward(net.act_in, tp.xt, s.a);
-  h.bottomRows(H) = (s.a + CMatMap<T>(net.act_pos, H, D)).rowwise() + tp.tau.row(0);
+}
 
-  // §7: transformer layers.
+// §6: A_i = act.in(x_t[i]) + act.pos[i] + tau(s); H0 = [C; A] into `seq`.
+template <class T>
+void action_tokens(const models::ModelConfig& cfg, const Net<T>& net, const SampleTape<T>& tp,
+                   Mat<T>& seq, Scratch<T>& s) {
+  const int D = cfg.d_model, H = cfg.horizon;
+  seq.resize(cfg.total_tokens(), D);
+  seq.topRows(cfg.context_tokens()) = tp.ctx;
+  Linear<T>::forward(net.act_in, tp.xt, s.proj);
+  seq.bottomRows(H) = (s.proj + CMatMap<T>(net.act_pos, H, D)).rowwise() + tp.tau.row(0);
+}
+
+// §7, attention half: X = H + Wo MHA(LN1(H + 1 c^T); mask) + bo.
+template <class T>
+void layer_attention(const models::ModelConfig& cfg, const typename Net<T>::Layer& L,
+                     const AttnMask& mask, const Mat<T>& c, const Mat<T>& seq, LayerTape<T>& lt,
+                     Scratch<T>& s) {
+  lt.h_in = seq;
+  s.norm_in = seq.rowwise() + c.row(0);
+  LayerNorm<T>::forward(L.norm1, s.norm_in, lt.y, lt.ln1);
+  Linear<T>::forward(L.q, lt.y, lt.q);
+  Linear<T>::forward(L.k, lt.y, lt.k);
+  Linear<T>::forward(L.v, lt.y, lt.v);
+  Attention<T>::forward(lt.q, lt.k, lt.v, cfg.n_heads, mask, lt.att, lt.attn);
+  Linear<T>::forward(L.o, lt.att, lt.x);
+  lt.x += lt.h_in;
+}
+
+// §7, routing: psi = router(row) for each context row and one chunk row (h_skill or tau),
+// the chunk row's logits broadcast to the H action tokens, then the top-k gate (ops/moe.cc).
+template <class T>
+void route(const models::ModelConfig& cfg, const typename Net<T>::Layer& L,
+           const RowVec<T>& chunk_row, LayerTape<T>& lt) {
+  const int D = cfg.d_model, Tc = cfg.context_tokens(), H = cfg.horizon;
+  lt.router_in.resize(Tc + 1, D);
+  lt.router_in.topRows(Tc) = lt.x.topRows(Tc);
+  lt.router_in.row(Tc) = chunk_row;
+  Mlp<T>::forward(L.router_fc1, L.router_fc2, lt.router_in, lt.psi, lt.router);
+  lt.psi_full.resize(cfg.total_tokens(), cfg.n_experts);
+  lt.psi_full.topRows(Tc) = lt.psi.topRows(Tc);
+  lt.psi_full.bottomRows(H).rowwise() = lt.psi.row(Tc);
+  TopKGate<T>::forward(lt.psi_full, T(cfg.router_temperature), cfg.top_k, cfg.renormalize_gates,
+                       lt.gate);
+}
+
+// §7, MoE half: H = X + sum_e G_e Expert_e(LN2(X)), or X + ffn(LN2(X)) with routing: dense.
+template <class T>
+void moe_experts(const models::ModelConfig& cfg, const typename Net<T>::Layer& L, LayerTape<T>& lt,
+                 Mat<T>& seq, Scratch<T>& s) {
+  LayerNorm<T>::forward(L.norm2, lt.x, lt.xn, lt.ln2);
+  seq = lt.x;
+  if (cfg.has_moe()) {
+    MoeDispatch<T>::forward(L.experts, lt.xn, lt.gate, seq, lt.moe);
+  } else {
+    Mlp<T>::forward(L.ffn_fc1, L.ffn_fc2, lt.xn, s.ffn_out, lt.ffn);
+    seq += s.ffn_out;
+  }
+}
+
+// §8: eps_hat = head.out(LN_head(H_L[T_ctx ..])).
+template <class T>
+void head(const models::ModelConfig& cfg, const Net<T>& net, const Mat<T>& seq, SampleTape<T>& tp,
+          Scratch<T>& s) {
+  s.norm_in = seq.bottomRows(cfg.horizon);
+  LayerNorm<T>::forward(net.head_norm, s.norm_in, tp.hn, tp.head_ln);
+  Linear<T>::forward(net.head_out, tp.hn, tp.eps_hat);
+}
+
+}  // namespace
+
+template <class T>
+void forward_sample(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
+                    const double* alphas_cumprod, SampleTape<T>& tp, Scratch<T>& s) {
+  encode_images(cfg, net, batch, i, tp, s);
+  context_tokens(cfg, net, batch, i, tp, s);
+  skill_predictor(cfg, net, tp);
+  skill_conditioning(net, tp);
+  step_embedding(cfg, net, batch.t[i], tp);
+  noisy_actions(cfg, batch, i, alphas_cumprod, tp);
+  action_tokens(cfg, net, tp, s.seq, s);
+
   AttnMask mask;
   mask.none = false;
   mask.mode = cfg.attention;
-  mask.n_ctx = Tc;
+  mask.n_ctx = cfg.context_tokens();
+  const RowVec<T>& chunk_row =
+      cfg.routing == models::RoutingMode::kSkill ? tp.h_skill.row(0) : tp.tau.row(0);
   tp.layers.resize(cfg.n_layers);
   for (int l = 0; l < cfg.n_layers; ++l) {
     LayerTape<T>& lt = tp.layers[l];
     const auto& L = net.layers[l];
-    lt.h_in = h;
-    s.a = h.rowwise() + tp.c.row(0);
-    LayerNorm<T>::forward(L.norm1, s.a, lt.y, lt.ln1);
-    Linear<T>::forward(L.q, lt.y, lt.q);
-    Linear<T>::forward(L.k, lt.y, lt.k);
-    Linear<T>::forward(L.v, lt.y, lt.v);
-    Attention<T>::forward(lt.q, lt.k, lt.v, cfg.n_heads, mask, lt.att, lt.attn);
-    Linear<T>::forward(L.o, lt.att, lt.x);
-    lt.x += lt.h_in;
-    LayerNorm<T>::forward(L.norm2, lt.x, lt.xn, lt.ln2);
-    h = lt.x;
-    if (cfg.has_moe()) {
-      lt.router_in.resize(Tc + 1, D);
-      lt.router_in.topRows(Tc) = lt.x.topRows(Tc);
-      lt.router_in.row(Tc) =
-          cfg.routing == models::RoutingMode::kSkill ? tp.h_skill.row(0) : tp.tau.row(0);
-      Mlp<T>::forward(L.router_fc1, L.router_fc2, lt.router_in, lt.psi, lt.router);
-      lt.psi_full.resize(T_all, E);
-      lt.psi_full.topRows(Tc) = lt.psi.topRows(Tc);
-      lt.psi_full.bottomRows(H).rowwise() = lt.psi.row(Tc);
-      TopKGate<T>::forward(lt.psi_full, T(cfg.router_temperature), cfg.top_k, cfg.renormalize_gates,
-                           lt.gate);
-      MoeDispatch<T>::forward(L.experts, lt.xn, lt.gate, h, lt.moe);
-    } else {
-      Mlp<T>::forward(L.ffn_fc1, L.ffn_fc2, lt.xn, s.a, lt.ffn);
-      h += s.a;
-    }
+    layer_attention(cfg, L, mask, tp.c, s.seq, lt, s);
+    if (cfg.has_moe()) route(cfg, L, chunk_row, lt);
+    moe_experts(cfg, L, lt, s.seq, s);
   }
 
-  // §8: output head on the action tokens.
-  s.a = h.bottomRows(H);
-  LayerNorm<T>::forward(net.head_norm, s.a, tp.hn, tp.head_ln);
-  Linear<T>::forward(net.head_out, tp.hn, tp.eps_hat);
+  head(cfg, net, s.seq, tp, s);
 }
 
 #define SMODP_INSTANTIATE(T)                                                                    \

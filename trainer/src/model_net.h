@@ -11,6 +11,7 @@
 #include "smodp/trainer/ops.h"
 #include "smodp/trainer/ops_attention.h"
 #include "smodp/trainer/ops_conv.h"
+#include "smodp/trainer/ops_moe.h"
 
 namespace smodp::trainer::detail {
 
@@ -111,11 +112,23 @@ struct SampleTape {
   Mat<T> hn, eps_hat;
 };
 
-// Per-thread scratch, reused across samples.
+// Per-thread scratch, reused across samples; each buffer holds one kind of value.
 template <class T>
 struct Scratch {
-  Mat<T> col, dcol, a, b, c, d, e, f, g, h;
-  std::vector<Mat<T>> maps;
+  Mat<T> col, dcol;  // a convolution's unfolded input and its gradient (ops_conv.h)
+  Mat<T> conv_out;   // a convolution's output before its GroupNorm
+  Mat<T> cells;      // one image's pooled g x g cells [g^2, C]
+  Mat<T> proj;       // a Linear's output before it is placed among the tokens
+  Mat<T> norm_in;    // the rows entering a LayerNorm that are not kept (H + 1 c^T, head rows)
+  Mat<T> ffn_out;    // the dense FFN's output, added to the sequence
+  Mat<T> seq;        // the sequence H between layers [T, D]
+  // Backward.
+  Mat<T> d_relu;      // the gradient before a ReLU
+  Mat<T> d_conv_out;  // the gradient on a convolution's output
+  Mat<T> d_conv_in;   // the gradient on a convolution's input
+  Mat<T> d_stage_in;  // the gradient on a vision stage's input, residual path included
+  Mat<T> op_work;     // working memory of the attention, MLP and expert-dispatch backward
+  Mat<T> gate_work;   // working memory of the top-k gate's backward
 };
 
 // Upstream gradients of one sample from the batch-level losses.

@@ -25,7 +25,10 @@ void ddim_step(double ab_t, double ab_prev, const float* eps, float* x, int n);
 
 // Sinusoidal embedding of a diffusion step: out[j] = sin(s f_j), out[half + j] = cos(s f_j),
 // f_j = exp(-ln(10000) j / half), half = dim / 2.
+// Each value is computed in double and rounded to the output type; the double overload serves
+// the trainer's finite-difference checks.
 void step_sinusoid(int step, int dim, float* out);
+void step_sinusoid(int step, int dim, double* out);
 
 // The counter-based generator of the initial noise: the n-th 64-bit word of a chunk's stream
 // is splitmix64's finaliser applied to seed + (n + 1) * 0x9E3779B97F4A7C15.

@@ -1,4 +1,4 @@
-// Observation and action normalisation (DESIGN §3.1). Statistics live in the model as the
+// Observation and action normalisation (docs/model.md §1). Statistics live in the model as the
 // tensors norm.* of the tensor list.
 #pragma once
 
@@ -20,6 +20,10 @@ inline float normalize_pixel(unsigned char v, float mean, float std_dev) {
 
 inline float normalize_proprio(float p, float mean, float std_dev) {
   return (p - mean) / (std_dev < kMinProprioStd ? 1.0f : std_dev);
+}
+// The same formula in double, for the trainer's finite-difference checks.
+inline double normalize_proprio(double p, double mean, double std_dev) {
+  return (p - mean) / (std_dev < kMinProprioStd ? 1.0 : std_dev);
 }
 
 inline float normalize_action(float a, float lo, float hi) {
