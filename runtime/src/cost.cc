@@ -33,30 +33,30 @@ struct Phase {
   // token-expert pairs (or the dense ffn).
   void layer(const models::ModelConfig& c, const exec::TensorIndex& ix, int l, uint64_t rows,
              uint64_t cols, uint64_t routed, uint64_t experts, uint64_t expert_rows) {
-    const int base = ix.layer(l);
-    for (int j = 0; j < 4; ++j) linear(base + 2 + 2 * j, rows);
+    const exec::LayerIndex& li = ix.layers[l];
+    for (int t : {li.q, li.k, li.v, li.o}) linear(t, rows);
     macs += 2 * rows * cols * static_cast<uint64_t>(c.d_model);
     if (!c.has_moe()) {
-      linear(base + 12, rows);
-      linear(base + 14, rows);
+      linear(li.ffn_fc1, rows);
+      linear(li.ffn_fc2, rows);
       return;
     }
     if (routed) {
-      linear(base + 12, routed);
-      linear(base + 14, routed);
+      linear(li.router_fc1, routed);
+      linear(li.router_fc2, routed);
     }
     const uint64_t per = 2ull * c.d_model * c.expert_hidden;
     for (uint64_t e = 0; e < experts; ++e) {
-      const int fc1 = ix.expert_fc1(l, static_cast<int>(e));
-      bytes +=
-          bytes_of(w[fc1]) + bytes_of(w[fc1 + 1]) + bytes_of(w[fc1 + 2]) + bytes_of(w[fc1 + 3]);
+      const int fc1 = li.expert_fc1[e], fc2 = li.expert_fc2[e];
+      bytes += bytes_of(w[fc1]) + bytes_of(w[fc1 + 1]) + bytes_of(w[fc2]) + bytes_of(w[fc2 + 1]);
     }
     macs += expert_rows * per;
   }
 };
 
 ChunkCost cost_of(const models::ModelConfig& c, const TensorRef* w, bool dense) {
-  const exec::TensorIndex ix(c);
+  exec::TensorIndex ix;
+  if (!ix.build(c)) return {};
   const uint64_t Tc = c.context_tokens(), T = c.total_tokens(), H = c.horizon;
   const uint64_t E = c.has_moe() ? c.n_experts : 0, K = c.top_k;
   const uint64_t images = static_cast<uint64_t>(c.n_views) * c.n_frames;
@@ -67,13 +67,13 @@ ChunkCost cost_of(const models::ModelConfig& c, const TensorRef* w, bool dense) 
 
   Phase once{w}, step{w};
   uint64_t side = c.image_size / 2;
-  once.conv(exec::TensorIndex::kStem, side, images);
+  once.conv(ix.stem, side, images);
   for (int s = 0; s < c.cnn_stages; ++s) {
-    once.conv(ix.stage(s), side, images);
-    once.conv(ix.stage(s) + 4, side, images);
+    once.conv(ix.stages[s].conv1, side, images);
+    once.conv(ix.stages[s].conv2, side, images);
     if (s + 1 < c.cnn_stages) {
       side /= 2;
-      once.conv(ix.stage(s) + 8, side, images);
+      once.conv(ix.stages[s].down, side, images);
     }
   }
   once.linear(ix.vision_proj, static_cast<uint64_t>(c.vision_tokens()));
@@ -90,8 +90,8 @@ ChunkCost cost_of(const models::ModelConfig& c, const TensorRef* w, bool dense) 
   once.linear(ix.cond_z, 1);
   if (c.routing == models::RoutingMode::kSkill)
     for (int l = 0; l < c.n_layers; ++l) {
-      once.linear(ix.layer(l) + 12, 1);
-      once.linear(ix.layer(l) + 14, 1);
+      once.linear(ix.layers[l].router_fc1, 1);
+      once.linear(ix.layers[l].router_fc2, 1);
     }
 
   step.linear(ix.time_fc1, 1);
@@ -100,8 +100,8 @@ ChunkCost cost_of(const models::ModelConfig& c, const TensorRef* w, bool dense) 
   step.linear(ix.head_out, H);
   for (int l = 0; l < c.n_layers; ++l) {
     if (noise) {
-      step.linear(ix.layer(l) + 12, 1);
-      step.linear(ix.layer(l) + 14, 1);
+      step.linear(ix.layers[l].router_fc1, 1);
+      step.linear(ix.layers[l].router_fc2, 1);
     }
     if (cached) {
       const uint64_t cols = c.attention == models::AttentionMode::kBlock ? Tc : (Tc + 1) / 2;

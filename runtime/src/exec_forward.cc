@@ -1,5 +1,5 @@
-// The skill predictor, the step embedding, the transformer layers with sparse MoE dispatch,
-// and the output head (docs/model.md §4-§8).
+// The skill predictor and conditioning, the step embedding, the action tokens, the transformer
+// layers with sparse MoE dispatch, and the output head (docs/model.md §4-§8).
 #include <cmath>
 #include <cstring>
 
@@ -9,12 +9,6 @@
 
 namespace smodp::runtime::exec {
 namespace {
-
-// One query row against key/value rows [0, ncols), per head (exec_simd.h).
-void attend_row(const float* q, const float* K, const float* V, int ncols, int dim, int heads,
-                float* scores, float* out) {
-  attend(q, K, V, ncols, dim, heads, scores, out);
-}
 
 // Columns row `r` may attend to form a prefix [0, n) under every mask of §7.
 int visible_columns(models::AttentionMode m, int r, int t_ctx, int t_all) {
@@ -30,9 +24,9 @@ int visible_columns(models::AttentionMode m, int r, int t_ctx, int t_all) {
 }
 
 // Bytes a Linear reads: its weight (int8 rows with their scales, or float32) and its bias.
-uint64_t linear_bytes(const TensorRef* w, int index) {
-  const TensorRef& t = w[index];
-  uint64_t n = t.data_bytes + w[index + 1].data_bytes;
+uint64_t linear_bytes(const TensorRef* weights, int index) {
+  const TensorRef& t = weights[index];
+  uint64_t n = t.data_bytes + weights[index + 1].data_bytes;
   if (t.type == TensorType::kI8) n += static_cast<uint64_t>(t.shape[0]) * sizeof(float);
   return n;
 }
@@ -40,119 +34,148 @@ uint64_t linear_bytes(const TensorRef* w, int index) {
 }  // namespace
 
 void Exec::skill_predictor() {
-  const int Tc = c.context_tokens(), D = c.d_model, SH = c.skill_hidden, U = c.text_dim;
-  layer_norm(b.ctx, Tc, D, f32(ix.skill_norm), f32(ix.skill_norm + 1), b.skill_norm);
-  float* K = b.skill_kv;
+  const int Tc = cfg.context_tokens(), D = cfg.d_model, SH = cfg.skill_hidden, U = cfg.text_dim;
+  layer_norm(bufs.ctx, Tc, D, f32(tensors.skill_norm), bias_of(tensors.skill_norm),
+             bufs.skill_norm);
+  float* K = bufs.skill_kv;
   float* V = K + static_cast<long>(Tc) * D;
-  linear(ix.skill_k, b.skill_norm, Tc, D, K, D);
-  linear(ix.skill_v, b.skill_norm, Tc, D, V, D);
-  float* Q = b.skill_vec;
+  linear(tensors.skill_k, bufs.skill_norm, Tc, D, K, D);
+  linear(tensors.skill_v, bufs.skill_norm, Tc, D, V, D);
+  // skill.vec holds, in order: the query, the attention output, a = Wo O + bo, fc1's output
+  // and z_hat (z_hat() reads it there).
+  float* Q = bufs.skill_vec;
   float* O = Q + D;
   float* a = Q + 2 * D;
   float* hid = Q + 4 * D;
   float* z = hid + SH;
-  linear(ix.skill_q, f32(ix.skill_query), 1, D, Q, D);
-  attend_row(Q, K, V, Tc, D, c.n_heads, b.scores, O);
-  linear(ix.skill_o, O, 1, D, a, D);
-  linear(ix.skill_fc1, a, 1, D, hid, SH);
+  linear(tensors.skill_q, f32(tensors.skill_query), 1, D, Q, D);
+  attend(Q, K, V, Tc, D, cfg.n_heads, bufs.scores, O);
+  linear(tensors.skill_o, O, 1, D, a, D);
+  linear(tensors.skill_fc1, a, 1, D, hid, SH);
   gelu_inplace(hid, SH);
-  linear(ix.skill_fc2, hid, 1, SH, z, U);
-  linear(ix.cond_c, z, 1, U, b.cond, D);
-  linear(ix.cond_z, z, 1, U, b.cond + D, D);
+  linear(tensors.skill_fc2, hid, 1, SH, z, U);
+}
+
+void Exec::skill_conditioning() {
+  const int D = cfg.d_model, U = cfg.text_dim;
+  linear(tensors.cond_c, z_hat(), 1, U, bufs.cond, D);
+  linear(tensors.cond_z, z_hat(), 1, U, bufs.cond + D, D);
 }
 
 const float* Exec::z_hat() const {
-  return b.skill_vec + 4 * c.d_model + c.skill_hidden;
+  return bufs.skill_vec + 4 * cfg.d_model + cfg.skill_hidden;
 }
 
 void Exec::step_embedding(int step) {
-  const int D = c.d_model;
-  models::step_sinusoid(step, D, b.temb);
-  linear(ix.time_fc1, b.temb, 1, D, b.temb + D, D);
-  gelu_inplace(b.temb + D, D);
-  linear(ix.time_fc2, b.temb + D, 1, D, b.temb + 2 * D, D);
+  const int D = cfg.d_model;
+  models::step_sinusoid(step, D, bufs.temb);
+  linear(tensors.time_fc1, bufs.temb, 1, D, bufs.temb + D, D);
+  gelu_inplace(bufs.temb + D, D);
+  linear(tensors.time_fc2, bufs.temb + D, 1, D, bufs.temb + 2 * D, D);
 }
 
 void Exec::route_chunk(const float* row, int step) {
-  const int E = c.n_experts, K = c.top_k, RH = c.router_hidden, D = c.d_model;
-  for (int l = 0; l < c.n_layers; ++l) {
+  const int E = cfg.n_experts, K = cfg.top_k, RH = cfg.router_hidden, D = cfg.d_model;
+  for (int l = 0; l < cfg.n_layers; ++l) {
     const uint64_t t0 = prof ? Profiler::now() : 0;
-    const int base = ix.layer(l);
-    float* logits = b.out_logits + l * E;
-    linear(base + 12, row, 1, D, b.router_hidden, RH);
-    gelu_inplace(b.router_hidden, RH);
-    linear(base + 14, b.router_hidden, 1, RH, logits, E);
-    top_k_gates(logits, E, K, c.router_temperature, c.renormalize_gates, b.out_experts + l * K,
-                b.out_gates + l * K, nullptr);
+    const LayerIndex& li = tensors.layers[l];
+    float* logits = bufs.out_logits + l * E;
+    linear(li.router_fc1, row, 1, D, bufs.router_hidden, RH);
+    gelu_inplace(bufs.router_hidden, RH);
+    linear(li.router_fc2, bufs.router_hidden, 1, RH, logits, E);
+    top_k_gates(logits, E, K, cfg.router_temperature, cfg.renormalize_gates,
+                bufs.out_experts + l * K, bufs.out_gates + l * K, nullptr);
     if (opts.trace && opts.trace->on_routing)
-      opts.trace->on_routing(opts.trace->user, step, l, logits, E, b.out_experts + l * K,
-                             b.out_gates + l * K, K);
+      opts.trace->on_routing(opts.trace->user, step, l, logits, E, bufs.out_experts + l * K,
+                             bufs.out_gates + l * K, K);
     if (prof) lap(prof, ProfOp::kRouter, step, l, 1, t0);
   }
 }
 
+void Exec::action_tokens(const float* tau) {
+  const int D = cfg.d_model, H = cfg.horizon;
+  const float* pos = f32(tensors.act_pos);
+  float* act = bufs.h + static_cast<long>(cfg.context_tokens()) * D;
+  linear(tensors.act_in, bufs.diff_x, H, cfg.action_dim, act, D);
+  for (int r = 0; r < H; ++r)
+    for (int d = 0; d < D; ++d) act[r * D + d] = act[r * D + d] + pos[r * D + d] + tau[d];
+}
+
 void Exec::layer(int l, int r0, int r1) {
-  const int D = c.d_model, T = c.total_tokens(), Tc = c.context_tokens();
-  const int n = r1 - r0, base = ix.layer(l);
+  const uint64_t t = prof ? Profiler::now() : 0;
+  moe_experts(l, r0, r1, layer_attention(l, r0, r1, t));
+}
+
+uint64_t Exec::layer_attention(int l, int r0, int r1, uint64_t t) {
+  const int D = cfg.d_model, T = cfg.total_tokens(), Tc = cfg.context_tokens();
+  const int n = r1 - r0;
+  const LayerIndex& li = tensors.layers[l];
   const long off = static_cast<long>(r0) * D;
-  float* h = b.h + off;
-  float* x = b.x + off;
-  float* y = b.y + off;
-  uint64_t t = prof ? Profiler::now() : 0;
-
-  // Attention: Y = LN1(H + 1 c^T), X = H + Wo MHA(Y) + bo.
+  const float* h = bufs.h + off;
+  float* x = bufs.x + off;
+  float* y = bufs.y + off;
   for (int r = 0; r < n; ++r)
-    for (int d = 0; d < D; ++d) y[r * D + d] = h[r * D + d] + b.cond[d];
-  layer_norm(y, n, D, f32(base), f32(base + 1), y);
-  float* K = b.kv + static_cast<long>(2 * l) * T * D;
+    for (int d = 0; d < D; ++d) y[r * D + d] = h[r * D + d] + bufs.cond[d];
+  layer_norm(y, n, D, f32(li.norm1), bias_of(li.norm1), y);
+  // Layer l's keys and values of all T rows; rows below r0 were written by an earlier call.
+  float* K = bufs.kv + static_cast<long>(2 * l) * T * D;
   float* V = K + static_cast<long>(T) * D;
-  linear(base + 2, y, n, D, b.q + off, D);
-  linear(base + 4, y, n, D, K + off, D);
-  linear(base + 6, y, n, D, V + off, D);
+  linear(li.q, y, n, D, bufs.q + off, D);
+  linear(li.k, y, n, D, K + off, D);
+  linear(li.v, y, n, D, V + off, D);
   for (int r = r0; r < r1; ++r)
-    attend_row(b.q + static_cast<long>(r) * D, K, V, visible_columns(c.attention, r, Tc, T), D,
-               c.n_heads, b.scores, b.attn + static_cast<long>(r) * D);
+    attend(bufs.q + static_cast<long>(r) * D, K, V, visible_columns(cfg.attention, r, Tc, T), D,
+           cfg.n_heads, bufs.scores, bufs.attn + static_cast<long>(r) * D);
   std::memcpy(x, h, sizeof(float) * n * D);
-  linear(base + 8, b.attn + off, n, D, x, D, true);
+  linear(li.o, bufs.attn + off, n, D, x, D, true);
   if (prof) t = lap(prof, ProfOp::kAttention, step, l, n, t);
+  return t;
+}
 
-  // MoE: H = X + sum_e G_e Expert_e(LN2(X)).
-  layer_norm(x, n, D, f32(base + 10), f32(base + 11), y);
+void Exec::moe_experts(int l, int r0, int r1, uint64_t t) {
+  const int D = cfg.d_model, T = cfg.total_tokens(), Tc = cfg.context_tokens();
+  const int n = r1 - r0;
+  const LayerIndex& li = tensors.layers[l];
+  const long off = static_cast<long>(r0) * D;
+  float* h = bufs.h + off;
+  const float* x = bufs.x + off;
+  float* y = bufs.y + off;
+  layer_norm(x, n, D, f32(li.norm2), bias_of(li.norm2), y);
   std::memcpy(h, x, sizeof(float) * n * D);
   if (prof) t = lap(prof, ProfOp::kMoeNorm, step, l, n, t);
-  if (!c.has_moe()) {
-    const int F = c.dense_hidden();
-    linear(base + 12, y, n, D, b.expert_hidden, F);
-    gelu_inplace(b.expert_hidden, n * F);
-    linear(base + 14, b.expert_hidden, n, F, h, D, true);
+  if (!cfg.has_moe()) {
+    const int F = cfg.dense_hidden();
+    linear(li.ffn_fc1, y, n, D, bufs.expert_hidden, F);
+    gelu_inplace(bufs.expert_hidden, n * F);
+    linear(li.ffn_fc2, bufs.expert_hidden, n, F, h, D, true);
     if (prof) lap(prof, ProfOp::kDenseFfn, step, l, n, t);
     return;
   }
-  const int E = c.n_experts, Kk = c.top_k, F = c.expert_hidden, RH = c.router_hidden;
-  float* G = b.gates;  // n x E, row i is sequence row r0 + i
+  const int E = cfg.n_experts, Kk = cfg.top_k, F = cfg.expert_hidden, RH = cfg.router_hidden;
+  float* G = bufs.gates;  // n x E, row i is sequence row r0 + i
   int count[models::kMaxExperts] = {};
   auto assign = [&](int i, const int32_t* experts) {
     for (int j = 0; j < Kk; ++j) {
       const int e = experts[j];
-      b.tokens[e * T + count[e]++] = i;
+      bufs.tokens[e * T + count[e]++] = i;
     }
   };
   // Context rows route on their own X; action rows take the chunk row's gates.
   const int nctx = r0 < Tc ? (r1 < Tc ? r1 : Tc) - r0 : 0;
   if (nctx > 0) {
-    linear(base + 12, x, nctx, D, b.router_hidden, RH);
-    gelu_inplace(b.router_hidden, nctx * RH);
-    linear(base + 14, b.router_hidden, nctx, RH, b.router_logits, E);
+    linear(li.router_fc1, x, nctx, D, bufs.router_hidden, RH);
+    gelu_inplace(bufs.router_hidden, nctx * RH);
+    linear(li.router_fc2, bufs.router_hidden, nctx, RH, bufs.router_logits, E);
     for (int i = 0; i < nctx; ++i) {
       int32_t chosen[models::kMaxExperts];
       float g[models::kMaxExperts];
-      top_k_gates(b.router_logits + i * E, E, Kk, c.router_temperature, c.renormalize_gates, chosen,
-                  g, G + i * E);
+      top_k_gates(bufs.router_logits + i * E, E, Kk, cfg.router_temperature, cfg.renormalize_gates,
+                  chosen, g, G + i * E);
       assign(i, chosen);
     }
   }
-  const int32_t* chunk_experts = b.out_experts + l * Kk;
-  const float* chunk_gates = b.out_gates + l * Kk;
+  const int32_t* chunk_experts = bufs.out_experts + l * Kk;
+  const float* chunk_gates = bufs.out_gates + l * Kk;
   for (int i = nctx; i < n; ++i) {
     float* gi = G + i * E;
     for (int e = 0; e < E; ++e) gi[e] = 0.0f;
@@ -165,19 +188,19 @@ void Exec::layer(int l, int r0, int r1) {
     const bool dense = opts.dense_experts;
     const int m = dense ? n : count[e];
     if (m == 0) continue;
-    const int32_t* rows = b.tokens + e * T;
+    const int32_t* rows = bufs.tokens + e * T;
     for (int i = 0; i < m; ++i)
-      std::memcpy(b.expert_in + static_cast<long>(i) * D,
+      std::memcpy(bufs.expert_in + static_cast<long>(i) * D,
                   y + static_cast<long>(dense ? i : rows[i]) * D, sizeof(float) * D);
-    const int fc1 = ix.expert_fc1(l, e);
-    linear(fc1, b.expert_in, m, D, b.expert_hidden, F);
-    gelu_inplace(b.expert_hidden, m * F);
-    linear(fc1 + 2, b.expert_hidden, m, F, b.expert_out, D);
+    const int fc1 = li.expert_fc1[e], fc2 = li.expert_fc2[e];
+    linear(fc1, bufs.expert_in, m, D, bufs.expert_hidden, F);
+    gelu_inplace(bufs.expert_hidden, m * F);
+    linear(fc2, bufs.expert_hidden, m, F, bufs.expert_out, D);
     for (int i = 0; i < m; ++i) {
       const int row = dense ? i : rows[i];
       const float g = G[row * E + e];
       float* hr = h + static_cast<long>(row) * D;
-      const float* o = b.expert_out + static_cast<long>(i) * D;
+      const float* o = bufs.expert_out + static_cast<long>(i) * D;
       for (int d = 0; d < D; ++d) hr[d] += g * o[d];
     }
     if (prof) {
@@ -186,18 +209,18 @@ void Exec::layer(int l, int r0, int r1) {
       for (int i = 0; i < count[e]; ++i) ctx_routed += rows[i] < nctx;
       const uint64_t t1 = Profiler::now();
       prof->record_expert(step, l, e, ctx_routed, static_cast<uint32_t>(count[e]) - ctx_routed,
-                          static_cast<uint32_t>(m), linear_bytes(w, fc1) + linear_bytes(w, fc1 + 2),
-                          t, t1);
+                          static_cast<uint32_t>(m),
+                          linear_bytes(weights, fc1) + linear_bytes(weights, fc2), t, t1);
       t = t1;
     }
   }
 }
 
 void Exec::head() {
-  const int D = c.d_model, Tc = c.context_tokens(), H = c.horizon;
+  const int D = cfg.d_model, Tc = cfg.context_tokens(), H = cfg.horizon;
   const long off = static_cast<long>(Tc) * D;
-  layer_norm(b.h + off, H, D, f32(ix.head_norm), f32(ix.head_norm + 1), b.y + off);
-  linear(ix.head_out, b.y + off, H, D, b.diff_eps, c.action_dim);
+  layer_norm(bufs.h + off, H, D, f32(tensors.head_norm), bias_of(tensors.head_norm), bufs.y + off);
+  linear(tensors.head_out, bufs.y + off, H, D, bufs.diff_eps, cfg.action_dim);
 }
 
 }  // namespace smodp::runtime::exec

@@ -1,40 +1,185 @@
 // The executor's small ops and the linear dispatch onto the kernels.
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 
 #include "exec_simd.h"
 #include "executor.h"
 #include "kernels/kernels.h"
+#include "smodp/models/tensors.h"
 
 namespace smodp::runtime::exec {
 
-TensorIndex::TensorIndex(const models::ModelConfig& c) {
-  // Stages before the last carry a down-sampling conv and its norm (12 tensors), the last 8.
-  int i = stage(c.cnn_stages - 1) + 8;
-  vision_proj = i;
-  view_embed = i + 2;
-  ctx_proprio = i + 3;
-  ctx_goal = i + 5;
-  ctx_pos = i + 7;
-  skill_query = i + 8;
-  skill_norm = i + 9;
-  skill_q = i + 11;
-  skill_k = i + 13;
-  skill_v = i + 15;
-  skill_o = i + 17;
-  skill_fc1 = i + 19;
-  skill_fc2 = i + 21;
-  cond_c = i + 23;
-  cond_z = i + 25;
-  act_in = i + 27;
-  act_pos = i + 29;
-  time_fc1 = i + 30;
-  time_fc2 = i + 32;
-  layer0 = i + 34;
-  n_experts = c.has_moe() ? c.n_experts : 0;
-  layer_stride = 16 + 4 * n_experts;
-  head_norm = layer(c.n_layers);
-  head_out = head_norm + 2;
+namespace {
+
+// If `name` is "<prefix><n>.<rest>", sets *n and returns rest, else null.
+const char* after_number(const char* name, const char* prefix, int* n) {
+  const size_t len = std::strlen(prefix);
+  if (std::strncmp(name, prefix, len) != 0) return nullptr;
+  const char* p = name + len;
+  if (*p < '0' || *p > '9') return nullptr;
+  int v = 0;
+  for (; *p >= '0' && *p <= '9'; ++p) v = v * 10 + (*p - '0');
+  if (*p != '.') return nullptr;
+  *n = v;
+  return p + 1;
+}
+
+// Copies `name` without a trailing ".weight" or ".bias" into `out`; returns which one it was
+// (1 weight, 2 bias, 0 neither: an embedding or a statistic is addressed by its full name).
+int strip_role(const char* name, char* out, size_t cap) {
+  std::snprintf(out, cap, "%s", name);
+  const size_t n = std::strlen(out);
+  if (n > 7 && std::strcmp(out + n - 7, ".weight") == 0) {
+    out[n - 7] = '\0';
+    return 1;
+  }
+  if (n > 5 && std::strcmp(out + n - 5, ".bias") == 0) {
+    out[n - 5] = '\0';
+    return 2;
+  }
+  return 0;
+}
+
+struct Named {
+  const char* name;
+  int TensorIndex::*slot;
+};
+
+constexpr Named kModelTensors[] = {
+    {"norm.image_mean", &TensorIndex::image_mean},
+    {"norm.image_std", &TensorIndex::image_std},
+    {"norm.proprio_mean", &TensorIndex::proprio_mean},
+    {"norm.proprio_std", &TensorIndex::proprio_std},
+    {"norm.action_min", &TensorIndex::action_min},
+    {"norm.action_max", &TensorIndex::action_max},
+    {"vision.stem", &TensorIndex::stem},
+    {"vision.stem_norm", &TensorIndex::stem_norm},
+    {"vision.proj", &TensorIndex::vision_proj},
+    {"vision.view_embed", &TensorIndex::view_embed},
+    {"ctx.proprio", &TensorIndex::ctx_proprio},
+    {"ctx.goal", &TensorIndex::ctx_goal},
+    {"ctx.pos", &TensorIndex::ctx_pos},
+    {"skill.query", &TensorIndex::skill_query},
+    {"skill.norm", &TensorIndex::skill_norm},
+    {"skill.attn.q", &TensorIndex::skill_q},
+    {"skill.attn.k", &TensorIndex::skill_k},
+    {"skill.attn.v", &TensorIndex::skill_v},
+    {"skill.attn.o", &TensorIndex::skill_o},
+    {"skill.ffn.fc1", &TensorIndex::skill_fc1},
+    {"skill.ffn.fc2", &TensorIndex::skill_fc2},
+    {"cond.c", &TensorIndex::cond_c},
+    {"cond.z", &TensorIndex::cond_z},
+    {"act.in", &TensorIndex::act_in},
+    {"act.pos", &TensorIndex::act_pos},
+    {"time.fc1", &TensorIndex::time_fc1},
+    {"time.fc2", &TensorIndex::time_fc2},
+    {"head.norm", &TensorIndex::head_norm},
+    {"head.out", &TensorIndex::head_out},
+};
+
+struct NamedStage {
+  const char* name;
+  int StageIndex::*slot;
+};
+constexpr NamedStage kStageTensors[] = {
+    {"conv1", &StageIndex::conv1}, {"norm1", &StageIndex::norm1},
+    {"conv2", &StageIndex::conv2}, {"norm2", &StageIndex::norm2},
+    {"down", &StageIndex::down},   {"down_norm", &StageIndex::down_norm},
+};
+
+struct NamedLayer {
+  const char* name;
+  int LayerIndex::*slot;
+};
+constexpr NamedLayer kLayerTensors[] = {
+    {"norm1", &LayerIndex::norm1},
+    {"attn.q", &LayerIndex::q},
+    {"attn.k", &LayerIndex::k},
+    {"attn.v", &LayerIndex::v},
+    {"attn.o", &LayerIndex::o},
+    {"norm2", &LayerIndex::norm2},
+    {"router.fc1", &LayerIndex::router_fc1},
+    {"router.fc2", &LayerIndex::router_fc2},
+    {"ffn.fc1", &LayerIndex::ffn_fc1},
+    {"ffn.fc2", &LayerIndex::ffn_fc2},
+};
+
+// The slot `key` (a name without its .weight/.bias) names, or null for a tensor the executor
+// does not address.
+int* slot_of(TensorIndex& ix, const char* key) {
+  for (const Named& m : kModelTensors)
+    if (std::strcmp(key, m.name) == 0) return &(ix.*m.slot);
+  int n = 0;
+  if (const char* rest = after_number(key, "vision.stages.", &n)) {
+    if (n >= models::kMaxCnnStages) return nullptr;
+    for (const NamedStage& m : kStageTensors)
+      if (std::strcmp(rest, m.name) == 0) return &(ix.stages[n].*m.slot);
+    return nullptr;
+  }
+  if (const char* rest = after_number(key, "layers.", &n)) {
+    if (n >= models::kMaxLayers) return nullptr;
+    LayerIndex& li = ix.layers[n];
+    for (const NamedLayer& m : kLayerTensors)
+      if (std::strcmp(rest, m.name) == 0) return &(li.*m.slot);
+    int e = 0;
+    if (const char* fc = after_number(rest, "experts.", &e)) {
+      if (e >= models::kMaxExperts) return nullptr;
+      if (std::strcmp(fc, "fc1") == 0) return &li.expert_fc1[e];
+      if (std::strcmp(fc, "fc2") == 0) return &li.expert_fc2[e];
+    }
+  }
+  return nullptr;
+}
+
+struct IndexBuilder {
+  TensorIndex* ix;
+  int index = 0;
+  bool ok = true;
+  char weight_key[models::kTensorNameLen] = "";  // the last weight's name without ".weight"
+
+  void operator()(const models::TensorSpec& spec) {
+    char key[models::kTensorNameLen];
+    const int role = strip_role(spec.name, key, sizeof(key));
+    if (role == 2) {
+      // A bias must follow its own weight: the executor reads it at the weight's index + 1.
+      ok = ok && std::strcmp(key, weight_key) == 0;
+      weight_key[0] = '\0';
+    } else {
+      std::snprintf(weight_key, sizeof(weight_key), "%s", role == 1 ? key : "");
+      if (int* slot = slot_of(*ix, key)) *slot = index;
+    }
+    ++index;
+  }
+};
+
+}  // namespace
+
+bool TensorIndex::build(const models::ModelConfig& cfg) {
+  // -1 everywhere first, so a tensor the list lacks is caught below.
+  std::memset(this, 0xff, sizeof(*this));
+  IndexBuilder b{this};
+  models::for_each_tensor(cfg, [&b](const models::TensorSpec& spec) { b(spec); });
+  bool ok = b.ok;
+  for (const Named& m : kModelTensors) ok = ok && this->*m.slot >= 0;
+  for (int s = 0; s < cfg.cnn_stages; ++s) {
+    const StageIndex& st = stages[s];
+    const bool last = s + 1 == cfg.cnn_stages;
+    ok = ok && st.conv1 >= 0 && st.norm1 >= 0 && st.conv2 >= 0 && st.norm2 >= 0 &&
+         (last || (st.down >= 0 && st.down_norm >= 0));
+  }
+  for (int l = 0; l < cfg.n_layers; ++l) {
+    const LayerIndex& li = layers[l];
+    ok = ok && li.norm1 >= 0 && li.q >= 0 && li.k >= 0 && li.v >= 0 && li.o >= 0 && li.norm2 >= 0;
+    if (cfg.has_moe()) {
+      ok = ok && li.router_fc1 >= 0 && li.router_fc2 >= 0;
+      for (int e = 0; e < cfg.n_experts; ++e)
+        ok = ok && li.expert_fc1[e] >= 0 && li.expert_fc2[e] >= 0;
+    } else {
+      ok = ok && li.ffn_fc1 >= 0 && li.ffn_fc2 >= 0;
+    }
+  }
+  return ok;
 }
 
 namespace {
@@ -145,8 +290,8 @@ void linear_part(void* ctx, int part, int parts) {
 
 void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, int y_stride,
                   bool accumulate) const {
-  const TensorRef& t = w[index];
-  const float* bias = w[index + 1].f32();
+  const TensorRef& t = weights[index];
+  const float* bias = bias_of(index);
   const int out = static_cast<int>(t.shape[0]), in = static_cast<int>(t.shape[1]);
   LinearJob j{path, &t,   bias, x,   x_stride, nullptr,  nullptr,
               0,    rows, in,   out, y,        y_stride, accumulate};
@@ -161,14 +306,14 @@ void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, i
     return;
   }
   // int8 weights: quantise the activation rows per token, in blocks of the plan's row count.
-  const int max_rows = static_cast<int>(c.total_tokens() + 1);
+  const int max_rows = static_cast<int>(cfg.total_tokens() + 1);
   for (int r0 = 0; r0 < rows; r0 += max_rows) {
     const int n = rows - r0 < max_rows ? rows - r0 : max_rows;
     const float* xr = x + static_cast<long>(r0) * x_stride;
-    kernels::quantize_rows_i8(xr, n, in, x_stride, b.qact, b.qact_stride, b.qscales);
-    j.qa = b.qact;
-    j.sa = b.qscales;
-    j.qa_stride = b.qact_stride;
+    kernels::quantize_rows_i8(xr, n, in, x_stride, bufs.qact, bufs.qact_stride, bufs.qscales);
+    j.qa = bufs.qact;
+    j.sa = bufs.qscales;
+    j.qa_stride = bufs.qact_stride;
     j.rows = n;
     j.y = y + static_cast<long>(r0) * y_stride;
     if (split)

@@ -9,43 +9,45 @@
 namespace smodp::runtime::exec {
 
 void Exec::encode_images(const Observation& obs) {
-  const int S = c.image_size, D = c.d_model, g = c.pool_grid(), G = c.gn_groups;
-  const float* mean = f32(TensorIndex::kImageMean);
-  const float* stdv = f32(TensorIndex::kImageStd);
-  const int cout = c.cnn_out_channels(), f = c.feature_size(), cell = f / g;
+  const int S = cfg.image_size, D = cfg.d_model, g = cfg.pool_grid(), G = cfg.gn_groups;
+  const float* mean = f32(tensors.image_mean);
+  const float* stdv = f32(tensors.image_std);
+  const int cout = cfg.cnn_out_channels(), f = cfg.feature_size(), cell = f / g;
   for (int n = 0; n < obs.image_count; ++n) {
     // Normalise: uint8 HWC -> float CHW.
     const uint8_t* px = obs.images[n];
     const long plane = static_cast<long>(S) * S;
     for (long i = 0; i < plane; ++i)
       for (int ch = 0; ch < 3; ++ch)
-        b.image[ch * plane + i] = models::normalize_pixel(px[i * 3 + ch], mean[ch], stdv[ch]);
+        bufs.image[ch * plane + i] = models::normalize_pixel(px[i * 3 + ch], mean[ch], stdv[ch]);
 
-    float* y = b.fmap_a;
-    float* r = b.fmap_b;
-    float* t = b.fmap_c;
+    float* y = bufs.fmap_a;
+    float* r = bufs.fmap_b;
+    float* t = bufs.fmap_c;
     int side = S / 2;
-    int ch = c.cnn_channels[0];
-    conv3x3(path, b.image, 3, S, f32(TensorIndex::kStem), f32(TensorIndex::kStem + 1), ch, 2,
-            b.conv_pad, b.conv_flat, y, pool);
-    group_norm(path, y, ch, static_cast<long>(side) * side, G, f32(TensorIndex::kStemNorm),
-               f32(TensorIndex::kStemNorm + 1), true);
-    for (int s = 0; s < c.cnn_stages; ++s) {
-      const int base = ix.stage(s);
+    int ch = cfg.cnn_channels[0];
+    conv3x3(path, bufs.image, 3, S, f32(tensors.stem), bias_of(tensors.stem), ch, 2, bufs.conv_pad,
+            bufs.conv_flat, y, pool);
+    group_norm(path, y, ch, static_cast<long>(side) * side, G, f32(tensors.stem_norm),
+               bias_of(tensors.stem_norm), true);
+    for (int s = 0; s < cfg.cnn_stages; ++s) {
+      const StageIndex& st = tensors.stages[s];
       const long pl = static_cast<long>(side) * side;
-      conv3x3(path, y, ch, side, f32(base), f32(base + 1), ch, 1, b.conv_pad, b.conv_flat, r, pool);
-      group_norm(path, r, ch, pl, G, f32(base + 2), f32(base + 3), true);
-      conv3x3(path, r, ch, side, f32(base + 4), f32(base + 5), ch, 1, b.conv_pad, b.conv_flat, t, pool);
-      group_norm(path, t, ch, pl, G, f32(base + 6), f32(base + 7), false);
+      conv3x3(path, y, ch, side, f32(st.conv1), bias_of(st.conv1), ch, 1, bufs.conv_pad,
+              bufs.conv_flat, r, pool);
+      group_norm(path, r, ch, pl, G, f32(st.norm1), bias_of(st.norm1), true);
+      conv3x3(path, r, ch, side, f32(st.conv2), bias_of(st.conv2), ch, 1, bufs.conv_pad,
+              bufs.conv_flat, t, pool);
+      group_norm(path, t, ch, pl, G, f32(st.norm2), bias_of(st.norm2), false);
       add_relu(path, y, t, ch * pl);
-      if (s + 1 < c.cnn_stages) {
-        const int next = c.cnn_channels[s + 1];
-        conv3x3(path, y, ch, side, f32(base + 8), f32(base + 9), next, 2, b.conv_pad, b.conv_flat,
-                r, pool);
+      if (s + 1 < cfg.cnn_stages) {
+        const int next = cfg.cnn_channels[s + 1];
+        conv3x3(path, y, ch, side, f32(st.down), bias_of(st.down), next, 2, bufs.conv_pad,
+                bufs.conv_flat, r, pool);
         side /= 2;
         ch = next;
-        group_norm(path, r, ch, static_cast<long>(side) * side, G, f32(base + 10), f32(base + 11),
-                   true);
+        group_norm(path, r, ch, static_cast<long>(side) * side, G, f32(st.down_norm),
+                   bias_of(st.down_norm), true);
         float* tmp = y;
         y = r;
         r = tmp;
@@ -55,7 +57,7 @@ void Exec::encode_images(const Observation& obs) {
     const float inv = 1.0f / static_cast<float>(cell * cell);
     for (int gy = 0; gy < g; ++gy)
       for (int gx = 0; gx < g; ++gx) {
-        float* dst = b.cells + static_cast<long>(gy * g + gx) * cout;
+        float* dst = bufs.cells + static_cast<long>(gy * g + gx) * cout;
         for (int k = 0; k < cout; ++k) {
           const float* src = y + static_cast<long>(k) * f * f;
           float sum = 0.0f;
@@ -66,25 +68,25 @@ void Exec::encode_images(const Observation& obs) {
         }
       }
     // Tokens of image n sit at rows n * g^2 ...; images are ordered view-major.
-    float* rows = b.ctx + static_cast<long>(n) * c.tokens_per_view * D;
-    linear(ix.vision_proj, b.cells, c.tokens_per_view, cout, rows, D);
-    const float* view = f32(ix.view_embed) + static_cast<long>(n / c.n_frames) * D;
-    for (int tkn = 0; tkn < c.tokens_per_view; ++tkn)
+    float* rows = bufs.ctx + static_cast<long>(n) * cfg.tokens_per_view * D;
+    linear(tensors.vision_proj, bufs.cells, cfg.tokens_per_view, cout, rows, D);
+    const float* view = f32(tensors.view_embed) + static_cast<long>(n / cfg.n_frames) * D;
+    for (int tkn = 0; tkn < cfg.tokens_per_view; ++tkn)
       for (int d = 0; d < D; ++d) rows[tkn * D + d] += view[d];
   }
 }
 
 void Exec::context_tokens(const float* proprio, const float* goal) {
-  const int D = c.d_model, P = c.proprio_dim, Tv = c.vision_tokens();
-  float* tmp = b.x;  // free until the transformer runs; T x D floats
-  const float* pm = f32(TensorIndex::kProprioMean);
-  const float* ps = f32(TensorIndex::kProprioStd);
+  const int D = cfg.d_model, P = cfg.proprio_dim, Tv = cfg.vision_tokens();
+  float* tmp = bufs.x;  // free until the transformer runs; T x D floats
+  const float* pm = f32(tensors.proprio_mean);
+  const float* ps = f32(tensors.proprio_std);
   for (int i = 0; i < P; ++i) tmp[i] = models::normalize_proprio(proprio[i], pm[i], ps[i]);
-  linear(ix.ctx_proprio, tmp, 1, P, b.ctx + static_cast<long>(Tv) * D, D);
-  linear(ix.ctx_goal, goal, 1, c.text_dim, b.ctx + static_cast<long>(Tv + 1) * D, D);
-  const float* pos = f32(ix.ctx_pos);
-  const long n = static_cast<long>(c.context_tokens()) * D;
-  for (long i = 0; i < n; ++i) b.ctx[i] += pos[i];
+  linear(tensors.ctx_proprio, tmp, 1, P, bufs.ctx + static_cast<long>(Tv) * D, D);
+  linear(tensors.ctx_goal, goal, 1, cfg.text_dim, bufs.ctx + static_cast<long>(Tv + 1) * D, D);
+  const float* pos = f32(tensors.ctx_pos);
+  const long n = static_cast<long>(cfg.context_tokens()) * D;
+  for (long i = 0; i < n; ++i) bufs.ctx[i] += pos[i];
 }
 
 }  // namespace smodp::runtime::exec

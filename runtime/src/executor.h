@@ -14,28 +14,36 @@
 
 namespace smodp::runtime::exec {
 
-// Indices into the tensor list (models/src/tensors.cc), computed from its fixed layout so the
-// hot path never looks a name up. Policy::create checks every name against the list.
+// Where each tensor the executor reads sits in the weight table (tensor-list order,
+// models/src/tensors.cc). build() finds every one by name in that list when the policy is
+// created, so the hot path neither looks a name up nor counts positions by hand. An index is a
+// weight's (or a norm's gamma); the list emits its bias (beta) right after it, which build()
+// checks, so bias_of(i) is weights[i + 1].
+struct StageIndex {
+  int conv1, norm1, conv2, norm2;
+  int down, down_norm;  // -1 on the last stage
+};
+
+struct LayerIndex {
+  int norm1, q, k, v, o, norm2;
+  int router_fc1, router_fc2;  // -1 with routing: dense
+  int ffn_fc1, ffn_fc2;        // -1 unless routing: dense
+  int expert_fc1[models::kMaxExperts], expert_fc2[models::kMaxExperts];
+};
+
 struct TensorIndex {
-  explicit TensorIndex(const models::ModelConfig& c);
-
-  // Statistics.
-  static constexpr int kImageMean = 0, kImageStd = 1, kProprioMean = 2, kProprioStd = 3;
-  static constexpr int kActionMin = 4, kActionMax = 5;
-  static constexpr int kStem = 6, kStemNorm = 8;  // weight; bias is +1
-  // Stage i: conv1 +0, norm1 +2, conv2 +4, norm2 +6, down +8, down_norm +10.
-  int stage(int i) const { return 10 + 12 * i; }
-
+  int image_mean, image_std, proprio_mean, proprio_std, action_min, action_max;
+  int stem, stem_norm;
+  StageIndex stages[models::kMaxCnnStages];
   int vision_proj, view_embed, ctx_proprio, ctx_goal, ctx_pos;
   int skill_query, skill_norm, skill_q, skill_k, skill_v, skill_o, skill_fc1, skill_fc2;
   int cond_c, cond_z, act_in, act_pos, time_fc1, time_fc2;
-  int layer0, layer_stride, n_experts;
+  LayerIndex layers[models::kMaxLayers];
   int head_norm, head_out;
 
-  // Within layer l: norm1 +0, attn q/k/v/o +2/+4/+6/+8, norm2 +10, then router fc1 +12 and
-  // fc2 +14 and expert e's fc1 +16+4e and fc2 +18+4e, or the dense ffn fc1 +12 and fc2 +14.
-  int layer(int l) const { return layer0 + l * layer_stride; }
-  int expert_fc1(int l, int e) const { return layer(l) + 16 + 4 * e; }
+  // Fills every index from the tensor list of a valid config without allocating. False if a
+  // tensor the executor needs is missing or a weight is not followed by its bias.
+  bool build(const models::ModelConfig& cfg);
 };
 
 // Pointers to the arena's buffers for one act() call.
@@ -65,17 +73,19 @@ struct Buffers {
 
 // One act() call's context: the model, the kernel path and the arena's buffers.
 struct Exec {
-  const models::ModelConfig& c;
-  const TensorIndex& ix;
-  const TensorRef* w;  // the weight table, tensor-list order
+  const models::ModelConfig& cfg;
+  const TensorIndex& tensors;
+  const TensorRef* weights;  // the weight table, tensor-list order
   KernelPath path;
   const PolicyOptions& opts;
-  Buffers& b;
+  Buffers& bufs;
   Profiler* prof = nullptr;    // opts.profiler; every hook tests it before reading the clock
   int step = -1;               // the denoising step being run, -1 for the once-per-chunk part
   ThreadPool* pool = nullptr;  // null: everything on the calling thread
 
-  const float* f32(int index) const { return w[index].f32(); }
+  const float* f32(int index) const { return weights[index].f32(); }
+  // The bias (or beta) paired with the weight (or gamma) at `index` (see TensorIndex).
+  const float* bias_of(int index) const { return weights[index + 1].f32(); }
 
   // y = x W^T + b for the Linear whose weight is tensor `index` (bias index + 1), through the
   // int8 or float32 kernel its storage asks for. accumulate adds into y.
@@ -83,15 +93,23 @@ struct Exec {
               bool accumulate = false) const;
 
   // Forward pieces (exec_vision.cc, exec_forward.cc).
-  void encode_images(const Observation& obs);                    // vision tokens into b.ctx
+  // Forward stages (exec_vision.cc, exec_forward.cc), named as in docs/model.md's table of
+  // implementations.
+  void encode_images(const Observation& obs);                    // vision tokens into bufs.ctx
   void context_tokens(const float* proprio, const float* goal);  // rest of C, + ctx.pos
-  void skill_predictor();                                        // z_hat, c, h_skill
+  void skill_predictor();                                        // z_hat
+  void skill_conditioning();                                     // c, h_skill into bufs.cond
   const float* z_hat() const;
-  void step_embedding(int step);  // tau(s) into b.temb + 2D
+  void step_embedding(int step);  // tau(s) into bufs.temb + 2D
   // Chunk-row gates of every layer into out.*; step is -1 when fixed for the chunk.
   void route_chunk(const float* row, int step);
+  // The action rows of H0 from bufs.diff_x and tau (one row of bufs.tau).
+  void action_tokens(const float* tau);
   void layer(int l, int r0, int r1);  // rows [r0, r1) through layer l
-  void head();                        // eps_hat into b.diff_eps
+  // The two halves of layer(); t is the profiler's lap start, returned advanced.
+  uint64_t layer_attention(int l, int r0, int r1, uint64_t t);  // X = H + MHA(LN1(H + 1 c^T))
+  void moe_experts(int l, int r0, int r1, uint64_t t);          // H = X + experts(LN2(X))
+  void head();                                                  // eps_hat into bufs.diff_eps
 };
 
 // Records op `o` from t0 to now and returns now: consecutive laps tile the chunk's time.

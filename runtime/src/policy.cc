@@ -168,10 +168,12 @@ Status Policy::init(const PolicyWeights& w, void* arena, size_t arena_bytes,
   int steps[models::kMaxTrainSteps];
   models::ddim_timesteps(c, steps);
   for (int i = 0; i < c.infer_steps; ++i) b.steps[i] = steps[i];
+  if (!tensors_) tensors_.reset(new exec::TensorIndex);
+  if (!tensors_->build(c))
+    return Status::Error(ErrorCode::kInternal, "the tensor list lacks a tensor the executor reads");
   {
     // tau(s) depends only on the timestep, so the step MLP runs here rather than in act().
-    const exec::TensorIndex ix(c);
-    exec::Exec e{c, ix, b.refs, resolve_kernel_path(o.kernel), o, b};
+    exec::Exec e{c, *tensors_, b.refs, resolve_kernel_path(o.kernel), o, b};
     for (int i = 0; i < c.infer_steps; ++i) {
       e.step_embedding(steps[i]);
       std::memcpy(b.tau + static_cast<long>(i) * c.d_model, b.temb + 2 * c.d_model,
@@ -246,8 +248,7 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
 
   exec::Buffers b;
   b.bind(plan_, arena_);
-  const exec::TensorIndex ix(c);
-  exec::Exec e{c, ix, refs_, path_, opts_, b};
+  exec::Exec e{c, *tensors_, refs_, path_, opts_, b};
   Profiler* prof = opts_.profiler;
   e.prof = prof;
   e.pool = pool_.get();
@@ -264,6 +265,7 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   e.context_tokens(obs.proprio, g);
   if (prof) t = exec::lap(prof, ProfOp::kContext, -1, -1, 0, t);
   e.skill_predictor();
+  e.skill_conditioning();
   if (tr && tr->on_skill) tr->on_skill(tr->user, e.z_hat(), c.text_dim);
   if (prof) t = exec::lap(prof, ProfOp::kSkill, -1, -1, 0, t);
   if (c.routing == models::RoutingMode::kSkill) e.route_chunk(b.cond + D, -1);
@@ -279,7 +281,6 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   if (tr && tr->on_noise) tr->on_noise(tr->user, b.diff_x, H, A);
   if (prof) exec::lap(prof, ProfOp::kSampler, -1, -1, 0, t);
   const int ratio = c.train_steps / c.infer_steps;
-  const float* pos = e.f32(ix.act_pos);
   for (int i = 0; i < c.infer_steps; ++i) {
     const int ts = b.steps[i];
     e.step = i;
@@ -289,10 +290,7 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
     if (prof) t = exec::lap(prof, ProfOp::kStepEmbed, i, -1, 0, t);
     if (c.routing == models::RoutingMode::kNoise) e.route_chunk(tau, i);
     if (prof) t = Profiler::now();
-    float* act = b.h + static_cast<long>(Tc) * D;
-    e.linear(ix.act_in, b.diff_x, H, A, act, D);
-    for (int r = 0; r < H; ++r)
-      for (int d = 0; d < D; ++d) act[r * D + d] = act[r * D + d] + pos[r * D + d] + tau[d];
+    e.action_tokens(tau);
     if (!cached) std::memcpy(b.h, b.ctx, sizeof(float) * Tc * D);
     if (prof) exec::lap(prof, ProfOp::kActionIn, i, -1, static_cast<uint32_t>(H), t);
     for (int l = 0; l < c.n_layers; ++l) e.layer(l, cached ? Tc : 0, T);
@@ -310,8 +308,8 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
   if (e.pool) e.pool->end();
   if (prof) t = Profiler::now();
 
-  const float* lo = e.f32(exec::TensorIndex::kActionMin);
-  const float* hi = e.f32(exec::TensorIndex::kActionMax);
+  const float* lo = e.f32(tensors_->action_min);
+  const float* hi = e.f32(tensors_->action_max);
   for (int r = 0; r < H; ++r)
     for (int j = 0; j < A; ++j)
       b.out_actions[r * A + j] = models::denormalize_action(b.diff_x[r * A + j], lo[j], hi[j]);

@@ -21,7 +21,8 @@ struct Profiler;
 
 namespace exec {
 class ThreadPool;
-}
+struct TensorIndex;
+}  // namespace exec
 
 struct PolicyOptions {
   KernelPath kernel = KernelPath::kAuto;
@@ -150,8 +151,7 @@ class Policy {
   const ModelView* view_ = nullptr;
   uint64_t chunks_ = 0;
   std::unique_ptr<exec::ThreadPool> pool_;
-
-  friend class Executor;
+  std::unique_ptr<exec::TensorIndex> tensors_;  // built once by create(), read by act()
 };
 
 }  // namespace smodp::runtime
