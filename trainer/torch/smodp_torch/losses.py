@@ -41,6 +41,11 @@ def weighted_ce(logits, w):
     return rows.mean()
 
 
+def diffusion(eps_hat, eps):
+    """L_diff: the mean of (eps_hat - eps)^2 over samples, horizon and action dimensions."""
+    return ((eps_hat - eps) ** 2).mean()
+
+
 def inter_cl(z_hat, u, w, tau_c):
     return weighted_ce(unit(z_hat) @ u.T / tau_c, w)
 
@@ -67,7 +72,7 @@ def load_balance(cfg, probs, kept):
 def total_loss(cfg, out, eps, skill):
     """Returns (total, terms dict of 0-dim tensors: diff, lb, inter, intra)."""
     zero = out["eps_hat"].new_zeros(())
-    diff = ((out["eps_hat"] - eps) ** 2).mean()
+    diff = diffusion(out["eps_hat"], eps)
     w = contrast_weights(skill, cfg.keep_ratio)
     inter = inter_cl(out["z_hat"], skill, w, cfg.contrastive_temperature)
     lb = load_balance(cfg, out["probs"], out["kept"]) if cfg.has_moe else None

@@ -172,6 +172,10 @@ class _Head(nn.Module):
         self.norm = nn.LayerNorm(cfg.d_model, eps=LN_EPS)
         self.out = _linear(cfg.d_model, cfg.action_dim)
 
+    def forward(self, h):
+        """§8: eps_hat = head.out(LN_head(h)) on the action rows h."""
+        return self.out(self.norm(h))
+
 
 class Layer(nn.Module):
     def __init__(self, cfg):
@@ -282,6 +286,10 @@ class SMoDP(nn.Module):
 
     def encode_context(self, images, proprio, goal):
         """images [B, V*Nf, S, S, 3] 0..255 -> C [B, T_ctx, D]."""
+        return self.context_tokens(self.encode_images(images), proprio, goal)
+
+    def encode_images(self, images):
+        """§1-§2: images [B, V*Nf, S, S, 3] 0..255 -> vision tokens [B, V*Nf*g*g, D]."""
         cfg, st = self.cfg, self.norm
         B, N = images.shape[:2]
         x = images.reshape(B * N, cfg.image_size, cfg.image_size, 3).permute(0, 3, 1, 2)
@@ -294,14 +302,18 @@ class SMoDP(nn.Module):
         y = F.avg_pool2d(y, cfg.feature_size // g)  # g x g cells, row-major below
         tok = vis.proj(y.flatten(2).transpose(1, 2))  # [B*N, g*g, D]
         view = vis.view_embed.repeat_interleave(cfg.n_frames, dim=0)  # image n -> view n // Nf
-        tok = (tok.reshape(B, N, g * g, -1) + view[None, :, None, :]).reshape(B, N * g * g, -1)
+        return (tok.reshape(B, N, g * g, -1) + view[None, :, None, :]).reshape(B, N * g * g, -1)
+
+    def context_tokens(self, tok, proprio, goal):
+        """§3: C = [vision tokens; ctx.proprio(p_n); ctx.goal(g)] + ctx.pos."""
+        st = self.norm
         sd = torch.where(st.proprio_std < KMIN_PROPRIO_STD, torch.ones_like(st.proprio_std),
                          st.proprio_std)
         pn = (proprio - st.proprio_mean) / sd
         c = torch.cat([tok, self.ctx.proprio(pn)[:, None], self.ctx.goal(goal)[:, None]], dim=1)
         return c + self.ctx.pos
 
-    def predict_skill(self, c):
+    def skill_predictor(self, c):
         sk = self.skill
         cn = sk.norm(c)
         q = sk.attn.q(sk.query[None]).expand(c.shape[0], 1, -1)
@@ -317,7 +329,7 @@ class SMoDP(nn.Module):
         cfg = self.cfg
         B, Tc = images.shape[0], cfg.context_tokens
         c_tok = self.encode_context(images, proprio, goal)
-        z_hat = self.predict_skill(c_tok)
+        z_hat = self.skill_predictor(c_tok)
         c = self.cond.c(z_hat)
         tau = self.step_embedding(t)
         chunk_row = self.cond.z(z_hat) if cfg.routing == "skill" else tau
@@ -339,7 +351,7 @@ class SMoDP(nn.Module):
                               kept.reshape(B * T, -1)).reshape(B, T, D)
             else:
                 h = layer.moe(x.reshape(B * T, D), None, None).reshape(B, T, D)
-        out["eps_hat"] = self.head.out(self.head.norm(h[:, Tc:]))
+        out["eps_hat"] = self.head(h[:, Tc:])
         return out
 
     # ---- inference (DDIM), §9 -----------------------------------------------------------
@@ -356,7 +368,7 @@ class SMoDP(nn.Module):
         steps = diffusion.ddim_timesteps(cfg)
         ratio = cfg.train_steps // cfg.infer_steps
         c_tok = self.encode_context(images, proprio, goal)
-        z_hat = self.predict_skill(c_tok)
+        z_hat = self.skill_predictor(c_tok)
         c = self.cond.c(z_hat)
         h_skill = self.cond.z(z_hat)
         if trace is not None:
@@ -395,7 +407,7 @@ class SMoDP(nn.Module):
                     ha = self._action_moe(layer, x[:, Tc:], chunk_row, chunk_gates, l, layer_info)
                     h = torch.cat([hc, ha], 1)
                 h = h[:, Tc:]
-            eps = self.head.out(self.head.norm(h))
+            eps = self.head(h)
             if trace is not None:
                 trace["steps"].append({"t": s, "eps": eps, "layers": layer_info})
             ab_prev = ab[s - ratio] if s - ratio >= 0 else 1.0
