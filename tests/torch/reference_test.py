@@ -144,7 +144,7 @@ class Config(unittest.TestCase):
                 self.assertIn(w, str(cm.exception))
 
     def test_builtin_parameter_counts(self):
-        # The paper config is the LIBERO-scale model of DESIGN.md: about 400M parameters.
+        # The paper config is the LIBERO-scale model: about 400M parameters.
         self.assertTrue(3.5e8 < tensors.parameter_count(config.load("paper")) < 4.5e8)
 
 

@@ -14,7 +14,7 @@ inline constexpr int kMaxLayers = 32;
 inline constexpr int kMaxExperts = 64;
 inline constexpr int kNameLen = 32;
 
-// Which tokens a token may attend to (DESIGN §3.9).
+// Which tokens a token may attend to (docs/model.md §7).
 enum class AttentionMode : uint8_t { kBlock = 0, kCausal = 1, kFull = 2 };
 
 // What the router sees for the action chunk.
@@ -64,7 +64,7 @@ struct ModelConfig {
   int infer_steps = 10;   // S (DDIM)
   NoiseSchedule schedule = NoiseSchedule::kSquaredCosCapV2;
 
-  // Training loss (DESIGN §3): L_diff + lb*L_lb + inter*InterCL + intra*IntraCL.
+  // Training loss (docs/model.md §10): L_diff + lb*L_lb + inter*InterCL + intra*IntraCL.
   float lambda_lb = 0.01f;
   float lambda_inter = 0.1f;
   float lambda_intra = 0.1f;

@@ -1,4 +1,4 @@
-// Demonstrations in LIBERO's HDF5 layout (DESIGN §4, docs/data.md): one file holds the group
+// Demonstrations in LIBERO's HDF5 layout (docs/data.md): one file holds the group
 // data/ with demos data/demo_<i>/{obs/<camera>, obs/<proprio keys>, actions, dones}.
 //
 // Everything is read into memory once (uint8 images, float proprio and actions), so sampling

@@ -1,4 +1,4 @@
-// Text embeddings of skill labels and instructions (DESIGN §3, docs/data.md).
+// Text embeddings of skill labels and instructions (docs/model.md §11, docs/data.md).
 //
 // A table produced by any sentence encoder (the paper uses Sentence-BERT), or, with no table,
 // the built-in lexical encoder models::lexical_embedding.

@@ -1,5 +1,5 @@
 // A thin C++ layer over Cyclone DDS's C API: owned entities, the QoS profiles of the robot
-// interface (DESIGN §6), stamps, and typed take/write helpers. Every reader and writer is
+// interface (docs/dds.md), stamps, and typed take/write helpers. Every reader and writer is
 // XCDR1 so ROS 2 (rmw_cyclonedds_cpp) peers read and write the same bytes.
 #pragma once
 
