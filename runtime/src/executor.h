@@ -92,7 +92,6 @@ struct Exec {
   void linear(int index, const float* x, int rows, int x_stride, float* y, int y_stride,
               bool accumulate = false) const;
 
-  // Forward pieces (exec_vision.cc, exec_forward.cc).
   // Forward stages (exec_vision.cc, exec_forward.cc), named as in docs/model.md's table of
   // implementations.
   void encode_images(const Observation& obs);                    // vision tokens into bufs.ctx
