@@ -3,7 +3,7 @@
 # training -> int8 conversion -> closed-loop episodes.
 if(TARGET smodp AND SMODP_BUILD_SIM AND SMODP_BUILD_TRAINER)
   add_test(NAME e2e_demo_quick
-           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/demo_quick.sh $<TARGET_FILE:smodp>
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/demo_quick_test.sh $<TARGET_FILE:smodp>
                    ${CMAKE_CURRENT_BINARY_DIR}/demo_quick ${SMODP_SOURCE_DIR})
-  set_tests_properties(e2e_demo_quick PROPERTIES TIMEOUT 900)
+  smodp_test_tier(e2e e2e_demo_quick)
 endif()

@@ -19,8 +19,8 @@ if(SMODP_FUZZ)
 
   smodp_add_fuzzer(fuzz_loader fuzz_loader.cc LIBS smodp_runtime)
   # Writes the valid seed model for fuzz_loader's corpus (docs/format.md §5).
-  add_executable(fuzz_seed fuzz_seed.cc ${CMAKE_CURRENT_SOURCE_DIR}/../loader/test_model.cc)
-  target_include_directories(fuzz_seed PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../loader)
+  add_executable(fuzz_seed fuzz_seed.cc ${SMODP_TESTS_DIR}/runtime/loader/test_model.cc)
+  target_include_directories(fuzz_seed PRIVATE ${SMODP_TESTS_DIR}/runtime/loader)
   target_link_libraries(fuzz_seed PRIVATE smodp_runtime smodp_schema)
 
   if(TARGET smodp_models_io)

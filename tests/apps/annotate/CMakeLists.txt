@@ -3,8 +3,9 @@ if(NOT TARGET smodp_annotate)
 endif()
 find_package(HDF5 REQUIRED COMPONENTS C)
 
-smodp_add_test(annotate_answer_test answer_test.cc LIBS smodp_annotate)
-smodp_add_test(annotate_server_test annotate_server_test.cc fixture.cc LIBS smodp_annotate
+smodp_add_test(annotate_answer_test TIER unit answer_test.cc LIBS smodp_annotate)
+target_include_directories(annotate_answer_test PRIVATE ${SMODP_SOURCE_DIR}/apps/annotate/src)
+smodp_add_test(annotate_server_test TIER integration annotate_server_test.cc fixture.cc LIBS smodp_annotate
                ${HDF5_C_LIBRARIES})
 target_include_directories(annotate_server_test SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 # With the trainer built, the annotator's output is also read by the trainer's own reader.

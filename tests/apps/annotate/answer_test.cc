@@ -6,8 +6,8 @@
 #include <regex>
 #include <set>
 
-#include "../../apps/annotate/src/internal.h"
-#include "../../apps/annotate/src/prompts.h"
+#include "internal.h"
+#include "prompts.h"
 #include "smodp/annotate/annotate.h"
 
 namespace smodp::annotate {

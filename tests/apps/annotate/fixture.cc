@@ -84,7 +84,7 @@ FakeVlm::FakeVlm(const std::string& scenario_json, const std::string& dir) {
   std::ofstream(scenario) << scenario_json;
   std::remove(port_file.c_str());
   std::remove(log_.c_str());
-  const std::string script = std::string(SMODP_SOURCE_DIR) + "/tests/annotate/fake_vlm.py";
+  const std::string script = std::string(SMODP_SOURCE_DIR) + "/tests/apps/annotate/fake_vlm.py";
   pid_ = fork();
   if (pid_ == 0) {
     execl("/usr/bin/python3", "python3", script.c_str(), "--scenario", scenario.c_str(),

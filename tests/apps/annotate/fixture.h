@@ -17,7 +17,7 @@ struct FixtureFile {
 
 void write_fixture(const FixtureFile& f);
 
-// Runs tests/annotate/fake_vlm.py on a free port of 127.0.0.1 until destroyed.
+// Runs tests/apps/annotate/fake_vlm.py on a free port of 127.0.0.1 until destroyed.
 class FakeVlm {
  public:
   FakeVlm(const std::string& scenario_json, const std::string& dir);

@@ -1,3 +1,3 @@
 if(TARGET smodp_sim)
-  smodp_add_test(sim_test sim_test.cc LIBS smodp_sim)
+  smodp_add_test(sim_test TIER integration sim_test.cc LIBS smodp_sim)
 endif()

@@ -4,11 +4,11 @@
 #include <filesystem>
 #include <fstream>
 
-#include "../../trainer/src/train/loss_log.h"
 #include "fixture.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
 #include "smodp/trainer/train_state.h"
+#include "train/loss_log.h"
 
 namespace smodp::trainer {
 namespace {

@@ -1,0 +1,2 @@
+# One folder per part under apps/.
+smodp_add_test_subdirs()

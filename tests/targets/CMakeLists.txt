@@ -1,0 +1,2 @@
+# One folder per part under targets/.
+smodp_add_test_subdirs()
