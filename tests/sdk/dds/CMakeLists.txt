@@ -4,7 +4,9 @@ if(TARGET smodp_dds)
   smodp_add_test(smodp_dds_checks_test TIER unit checks_test.cc LIBS smodp_dds)
 endif()
 if(TARGET smodp_dds AND TARGET smodp)
-  smodp_add_test(smodp_dds_node_test TIER integration node_test.cc dds_harness.cc
+  # SERIAL: NodeTest.BurstOfBadInput... asserts a send rate (over 1000 samples in 2 s), which
+  # the PyTorch DDP test running beside it on 2 cores pushed below the bound.
+  smodp_add_test(smodp_dds_node_test TIER integration SERIAL node_test.cc dds_harness.cc
                  LIBS smodp_dds smodp_sdk smodp_models_io)
   target_compile_definitions(smodp_dds_node_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
   add_dependencies(smodp_dds_node_test smodp)
