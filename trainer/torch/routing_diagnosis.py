@@ -134,7 +134,7 @@ def main(argv=None):
         x_t = a.sqrt()[:, None, None] * x0 + (1 - a).sqrt()[:, None, None] * eps
         # The forward of model.py, with the chunk row h_skill kept for its gradient.
         c_tok = model.encode_context(b["images"].float(), b["proprio"], b["goal"])
-        z_hat = model.predict_skill(c_tok)
+        z_hat = model.skill_predictor(c_tok)
         h_skill = model.cond.z(z_hat)
         h_skill.retain_grad()
         out = forward_from(model, c_tok, z_hat, h_skill, x_t, t, acc)
@@ -213,7 +213,7 @@ def forward_from(model, c_tok, z_hat, h_skill, x_t, t, acc):
             acc["norm_ctx"][l] += float(x[:, :Tc].norm(dim=2).sum())
         h = layer.moe(x.reshape(B * T, D), g.reshape(B * T, -1),
                       kept.reshape(B * T, -1)).reshape(B, T, D)
-    out["eps_hat"] = model.head.out(model.head.norm(h[:, Tc:]))
+    out["eps_hat"] = model.head(h[:, Tc:])
     return out
 
 
