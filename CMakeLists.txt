@@ -23,7 +23,10 @@ option(SMODP_WITH_OPENCV "Build OpenCV image preprocessing and pictures" ON)
 option(SMODP_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(SMODP_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(SMODP_FUZZ "Build libFuzzer targets (needs clang)" OFF)
-option(SMODP_ASAN "Build with AddressSanitizer and UBSan" OFF)
+option(SMODP_ASAN "Build with AddressSanitizer and UBSan (same as SMODP_SANITIZE=address,undefined)"
+       OFF)
+set(SMODP_SANITIZE "" CACHE STRING
+    "Sanitizers for the whole build: address,undefined or thread (docs/reliability.md)")
 
 if(SMODP_RUNTIME_ONLY)
   set(SMODP_BUILD_TRAINER OFF)
@@ -37,19 +40,43 @@ if(NOT SMODP_WITH_OPENCV)
   set(SMODP_BUILD_SIM OFF)  # the simulator draws its contact sheets with OpenCV
 endif()
 
-if(SMODP_ASAN)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address,undefined)
+# Sanitizers apply to everything built, libraries and tests alike (docs/reliability.md,
+# "Sanitizers"); a UBSan finding aborts rather than printing a line a passing run would hide.
+if(SMODP_ASAN AND SMODP_SANITIZE STREQUAL "")
+  set(SMODP_SANITIZE address,undefined)
 endif()
 if(SMODP_FUZZ)
+  # The fuzz build is also the project's ASan+UBSan build, so CI compiles it once for both.
+  if(SMODP_SANITIZE STREQUAL "")
+    set(SMODP_SANITIZE address,undefined)
+  elseif(NOT SMODP_SANITIZE STREQUAL "address,undefined")
+    message(FATAL_ERROR "SMODP_FUZZ builds with SMODP_SANITIZE=address,undefined only")
+  endif()
   # Every library is instrumented for coverage, so the fuzzers (tests/fuzz) can steer into any
   # parser; only the fuzz targets link libFuzzer's main.
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
-                      -fno-sanitize-recover=undefined)
-  add_link_options(-fsanitize=address,undefined)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+if(NOT SMODP_SANITIZE STREQUAL "")
+  string(REPLACE "," ";" SMODP_SANITIZERS "${SMODP_SANITIZE}")
+  foreach(s ${SMODP_SANITIZERS})
+    if(NOT s MATCHES "^(address|undefined|thread)$")
+      message(FATAL_ERROR "SMODP_SANITIZE: unknown sanitizer '${s}' (address, undefined, thread)")
+    endif()
+  endforeach()
+  if("thread" IN_LIST SMODP_SANITIZERS AND "address" IN_LIST SMODP_SANITIZERS)
+    message(FATAL_ERROR "SMODP_SANITIZE: thread and address cannot be combined")
+  endif()
+  add_compile_options(-fsanitize=${SMODP_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${SMODP_SANITIZE})
+  if("undefined" IN_LIST SMODP_SANITIZERS)
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
 endif()
 
-add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-format-truncation)
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_compile_options(-Wno-format-truncation)  # clang does not know it (the fuzz build)
+endif()
 set(SMODP_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 set(SMODP_TOOL_VERSION ${PROJECT_VERSION})
 # smodp/version.h for the C API and the tool (one version for the whole SDK).

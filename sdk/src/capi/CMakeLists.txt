@@ -12,7 +12,12 @@ set_target_properties(smodp_c PROPERTIES
   LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/smodp.map)
 target_link_options(smodp_c PRIVATE
                     "LINKER:--version-script=${CMAKE_CURRENT_SOURCE_DIR}/smodp.map"
-                    "LINKER:--exclude-libs,ALL" "LINKER:--no-undefined")
+                    "LINKER:--exclude-libs,ALL")
+# Every symbol resolved at link time, except in sanitizer builds: clang leaves the sanitizer
+# runtime out of shared libraries, for the executable that loads them to provide.
+if(SMODP_SANITIZE STREQUAL "")
+  target_link_options(smodp_c PRIVATE "LINKER:--no-undefined")
+endif()
 target_include_directories(smodp_c PUBLIC
                            $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/../../include>
                            $<BUILD_INTERFACE:${SMODP_GENERATED_INCLUDE_DIR}>

@@ -173,7 +173,8 @@ Suite make_suite(const std::string& name) {
     for (int i = 0; i < kMulti; ++i) s.tasks.push_back(make_task({multi[i]}, 1000 + i, 300));
   } else if (name == "ood") {
     for (size_t i = kMulti; i < pairs.size() && static_cast<int>(s.tasks.size()) < kOod; ++i) {
-      const auto [o, r] = pairs[i];
+      // Plain copies, not a structured binding: C++17 does not let a lambda capture those.
+      const auto o = pairs[i].first, r = pairs[i].second;
       const bool seen_o =
           std::any_of(multi.begin(), multi.end(), [&](auto p) { return p.first == o; });
       const bool seen_r =
