@@ -37,6 +37,7 @@ if(NOT SMODP_RUNTIME_ONLY)
     COMMENT "Embedding built-in configs")
   find_package(nlohmann_json REQUIRED)
   add_library(smodp_models_io STATIC src/config_json.cc src/safetensors.cc src/checkpoint.cc
+                                     src/atomic_file.cc
                                      ${SMODP_BUILTIN_H})
   target_include_directories(smodp_models_io PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/builtin)
   target_link_libraries(smodp_models_io PUBLIC smodp_models_core nlohmann_json::nlohmann_json)

@@ -24,7 +24,7 @@ add_library(smodp_annotate STATIC src/answer.cc src/annotator.cc src/demos.cc sr
 target_include_directories(smodp_annotate PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(smodp_annotate SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS}
                                                          ${SMODP_OPENCV_INCLUDE})
-target_link_libraries(smodp_annotate PRIVATE ${HDF5_C_LIBRARIES} CURL::libcurl
+target_link_libraries(smodp_annotate PRIVATE ${HDF5_C_LIBRARIES} CURL::libcurl smodp_models_io
                                              ${SMODP_OPENCV_LIBS}
                       PUBLIC nlohmann_json::nlohmann_json Threads::Threads)
 # Lets the CLI compile `smodp annotate` only into builds that have it.

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "builtin_configs.h"
+#include "smodp/models/atomic_file.h"
 
 namespace smodp::models {
 namespace {
@@ -227,10 +228,11 @@ ModelConfig load_config(const std::string& name_or_path) {
 }
 
 void save_config(const ModelConfig& cfg, const std::string& path) {
-  std::ofstream f(path, std::ios::binary);
-  if (!f) throw ConfigError("cannot write " + path);
-  f << config_to_json(cfg) << "\n";
-  if (!f) throw ConfigError("cannot write " + path);
+  try {
+    write_file_atomic(path, config_to_json(cfg) + "\n");
+  } catch (const FileWriteError& e) {
+    throw ConfigError(e.what());
+  }
 }
 
 bool operator==(const ModelConfig& a, const ModelConfig& b) {

@@ -1,8 +1,5 @@
 #include "smodp/models/safetensors.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -10,6 +7,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
+
+#include "smodp/models/atomic_file.h"
 
 namespace smodp::models {
 namespace {
@@ -277,34 +276,6 @@ std::vector<uint8_t> SafeTensorsWriter::serialize() const {
 void SafeTensorsWriter::write(const std::string& path) const {
   const auto bytes = serialize();
   write_file_atomic(path, bytes.data(), bytes.size());
-}
-
-void write_file_atomic(const std::string& path, const void* data, size_t n) {
-  const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) throw SafeTensorsError(path + ": cannot create " + tmp + ": " + std::strerror(errno));
-  const auto* p = static_cast<const uint8_t*>(data);
-  size_t left = n;
-  while (left > 0) {
-    const ssize_t w = ::write(fd, p, left);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      const std::string why = std::strerror(errno);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw SafeTensorsError(path + ": write failed: " + why);
-    }
-    p += w;
-    left -= static_cast<size_t>(w);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    ::unlink(tmp.c_str());
-    throw SafeTensorsError(path + ": cannot flush to disk");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    ::unlink(tmp.c_str());
-    throw SafeTensorsError(path + ": cannot rename " + tmp + ": " + std::strerror(errno));
-  }
 }
 
 float f16_to_f32(uint16_t h) {

@@ -5,9 +5,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 #include <thread>
 
@@ -237,6 +239,80 @@ TEST(Train, KilledRunResumesToTheSameLosses) {
             0);
   EXPECT_GT(fs::file_size(killed + "/policy.smodp"), 0u);
 #endif
+}
+// Rows of losses.csv written so far (the header excluded): how far a run has got.
+int loss_rows_written(const std::string& dir) {
+  const std::string text = slurp(dir + "/losses.csv");
+  int rows = 0;
+  for (char c : text) rows += c == '\n';
+  return rows > 0 ? rows - 1 : 0;
+}
+
+// Three kills at seeded random points: each after a random step, then a random fraction of a
+// step later, so some land inside a step and some inside the writing of a checkpoint or the
+// rewrite of losses.csv (--save-every 1 writes one every step). Every restart is `--resume`,
+// including one after a kill before the first checkpoint. The run that finishes must have
+// the uninterrupted run's losses and byte-identical checkpoint, model and tables (the optimiser
+// state also records the wall time spent, so its bytes differ).
+TEST(Train, KilledAtThreeSeededPointsResumesToTheSameFiles) {
+  const Data d = make_data("train_kill3");
+  constexpr int kSteps = 16;
+  auto args = [&](const std::string& out) {
+    return std::vector<std::string>{SMODP_CLI,
+                                    "train",
+                                    "--config",
+                                    "tiny",
+                                    "--data",
+                                    d.hdf5,
+                                    "--annotations",
+                                    d.annotations,
+                                    "--steps",
+                                    std::to_string(kSteps),
+                                    "--batch",
+                                    "4",
+                                    "--lr",
+                                    "1e-3",
+                                    "--seed",
+                                    "5",
+                                    "--save-every",
+                                    "1",
+                                    "--threads",
+                                    "2",
+                                    "--out",
+                                    out,
+                                    "-q",
+                                    "--resume"};
+  };
+  const std::string straight = d.dir + "/straight", killed = d.dir + "/killed";
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(wait_exit(spawn(args(straight))), 0);
+  const double step_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / kSteps;
+
+  std::mt19937 rng(1217);
+  std::vector<int> at(3);
+  for (int& a : at) a = std::uniform_int_distribution<int>(0, kSteps - 3)(rng);
+  std::sort(at.begin(), at.end());
+  std::uniform_real_distribution<double> within(0.0, 1.0);
+  std::string where;
+  for (int a : at) {
+    const pid_t pid = spawn(args(killed));
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+    while (loss_rows_written(killed) < a && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    std::this_thread::sleep_for(std::chrono::duration<double>(within(rng) * step_s));
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, WNOHANG), 0) << "the run finished before its kill";
+    kill(pid, SIGKILL);
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFSIGNALED(status));
+    where += " " + std::to_string(loss_rows_written(killed));
+  }
+  std::printf("killed after step%s (losses.csv rows at each kill)\n", where.c_str());
+  ASSERT_EQ(wait_exit(spawn(args(killed))), 0);
+  EXPECT_EQ(loss_rows(straight + "/losses.csv"), loss_rows(killed + "/losses.csv"));
+  for (const char* f : {kModelFile, kCheckpointFile, "tasks.json", "skills.json"})
+    EXPECT_EQ(slurp(straight + "/" + f), slurp(killed + "/" + f)) << f;
 }
 #endif  // SMODP_CLI
 

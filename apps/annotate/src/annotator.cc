@@ -15,6 +15,7 @@
 #include "internal.h"
 #include "prompts.h"
 #include "smodp/annotate/annotate.h"
+#include "smodp/models/atomic_file.h"
 
 namespace smodp::annotate {
 namespace {
@@ -156,9 +157,11 @@ class Annotator {
     for (auto& w : workers) w.join();
     if (write_error_) std::rethrow_exception(write_error_);
     if (!opts_.report_path.empty()) {
-      std::ofstream out(opts_.report_path, std::ios::trunc);
-      if (!out) throw AnnotateError(opts_.report_path + ": cannot write the report");
-      out << report_to_json(result_, opts_) << "\n";
+      try {
+        models::write_file_atomic(opts_.report_path, report_to_json(result_, opts_) + "\n");
+      } catch (const models::FileWriteError& e) {
+        throw AnnotateError(std::string("cannot write the report: ") + e.what());
+      }
     }
     return result_;
   }

@@ -9,6 +9,7 @@
 
 #include "internal.h"
 #include "smodp/annotate/annotate.h"
+#include "smodp/models/atomic_file.h"
 
 namespace smodp::annotate {
 namespace {
@@ -270,16 +271,11 @@ AnnotationFile read_annotation_file(const std::string& path) {
 void write_annotation_file(const AnnotationFile& file, const std::string& path) {
   json j = json::object();
   for (const auto& [key, a] : file) j[key] = to_json_value(a);
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw AnnotateError(tmp + ": cannot write");
-    out << j.dump(2) << "\n";
-    if (!out.flush()) throw AnnotateError(tmp + ": write failed");
+  try {
+    models::write_file_atomic(path, j.dump(2) + "\n");
+  } catch (const models::FileWriteError& e) {
+    throw AnnotateError(e.what());
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw AnnotateError(path + ": cannot replace: " + ec.message());
 }
 
 namespace detail {

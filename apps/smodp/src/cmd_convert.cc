@@ -7,6 +7,7 @@
 
 #include "smodp/converter/convert.h"
 #include "smodp/converter/to_checkpoint.h"
+#include "smodp/models/atomic_file.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
 #include "smodp/models/safetensors.h"

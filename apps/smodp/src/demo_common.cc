@@ -7,6 +7,7 @@
 #include <memory>
 #include <stdexcept>
 
+#include "smodp/models/atomic_file.h"
 #include "smodp/models/safetensors.h"
 #include "smodp/models/tensors.h"
 #include "smodp/sdk/policy_runner.h"

@@ -17,6 +17,7 @@
 
 #include "progress_line.h"
 #include "sim_random.h"
+#include "smodp/models/atomic_file.h"
 #include "smodp/sim/env.h"
 #include "smodp/sim/expert.h"
 #include "smodp/sim/tasks.h"
@@ -171,9 +172,11 @@ TaskOutput collect_task(const Suite& suite, int t, const CollectOptions& o, int 
   TaskOutput out;
   const std::string stem = task.name + "_demo";
   out.file = o.out_dir + "/" + stem + ".hdf5";
-  const std::string tmp = out.file + ".tmp";
-  const hid_t f = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (f < 0) throw std::runtime_error("sim collect: cannot create " + tmp);
+  // Written under a temporary name and moved into place once complete: a killed or failed
+  // collection never leaves a truncated file for the trainer to pick up (docs/reliability.md).
+  models::AtomicFile file(out.file);
+  const hid_t f = H5Fcreate(file.temp_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (f < 0) throw std::runtime_error("sim collect: cannot create " + file.temp_path());
   const hid_t data = H5Gcreate2(f, "data", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   const auto labels = task.skill_labels();
   const json problem = {{"problem_name", task.name}, {"language_instruction", task.instruction}};
@@ -215,15 +218,13 @@ TaskOutput collect_task(const Suite& suite, int t, const CollectOptions& o, int 
   }
   number_attr(data, "total", static_cast<double>(out.steps));
   H5Gclose(data);
-  if (H5Fclose(f) < 0 || std::rename(tmp.c_str(), out.file.c_str()) != 0)
-    throw std::runtime_error("sim collect: cannot finish " + out.file);
+  if (H5Fclose(f) < 0) throw std::runtime_error("sim collect: cannot finish " + out.file);
+  file.commit();
   return out;
 }
 
 void write_text(const std::string& path, const std::string& text) {
-  std::ofstream f(path);
-  f << text << "\n";
-  if (!f) throw std::runtime_error("sim collect: cannot write " + path);
+  models::write_file_atomic(path, text + "\n");
 }
 
 }  // namespace

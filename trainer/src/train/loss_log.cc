@@ -4,6 +4,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "smodp/models/atomic_file.h"
 #include "smodp/models/safetensors.h"
 
 namespace smodp::trainer {
@@ -11,10 +12,16 @@ namespace {
 
 constexpr const char* kHeader = "step,total,diff,lb,inter,intra,lr,seconds";
 
-void write_row(std::FILE* f, const LossRow& r) {
+const char* format_row(const LossRow& r, char* buf, size_t n) {
   // %.9g round-trips a float and keeps doubles comparable across a resumed run.
-  std::fprintf(f, "%" PRId64 ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.3f\n", r.step, r.terms.total,
-               r.terms.diff, r.terms.lb, r.terms.inter, r.terms.intra, r.lr, r.seconds);
+  std::snprintf(buf, n, "%" PRId64 ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.3f\n", r.step, r.terms.total,
+                r.terms.diff, r.terms.lb, r.terms.inter, r.terms.intra, r.lr, r.seconds);
+  return buf;
+}
+
+void write_row(std::FILE* f, const LossRow& r) {
+  char buf[256];
+  std::fputs(format_row(r, buf, sizeof buf), f);
 }
 
 }  // namespace
@@ -48,11 +55,15 @@ LossLog::LossLog(const std::string& path, bool resume, int64_t keep_until) : pat
     for (const auto& r : parse_loss_csv(std::string(bytes.begin(), bytes.end())))
       if (r.step <= keep_until) rows_.push_back(r);
   }
-  f_ = std::fopen(path.c_str(), "w");
+  // The rows kept are rewritten as a whole file before appending: truncating the log in place
+  // and a kill before the rewrite finished would lose the rows of every earlier segment of the
+  // run, which the resumed run cannot recompute (docs/reliability.md, "Faults").
+  std::string text = std::string(kHeader) + "\n";
+  char row[256];
+  for (const auto& r : rows_) text += format_row(r, row, sizeof row);
+  models::write_file_atomic(path, text);
+  f_ = std::fopen(path.c_str(), "a");
   if (!f_) throw std::runtime_error("cannot write " + path);
-  std::fprintf(f_, "%s\n", kHeader);
-  for (const auto& r : rows_) write_row(f_, r);
-  std::fflush(f_);
 }
 
 LossLog::~LossLog() {

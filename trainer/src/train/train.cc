@@ -11,6 +11,7 @@
 #include <set>
 
 #include "loss_log.h"
+#include "smodp/models/atomic_file.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
 #include "smodp/trainer/sampler.h"

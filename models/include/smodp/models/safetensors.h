@@ -75,8 +75,6 @@ float bf16_to_f32(uint16_t b);
 uint16_t f32_to_f16(float f);
 uint16_t f32_to_bf16(float f);
 
-// Writes `bytes` to `path` atomically (temporary file, fsync, rename).
-void write_file_atomic(const std::string& path, const void* data, size_t n);
 std::vector<uint8_t> read_file(const std::string& path);
 
 }  // namespace smodp::models
