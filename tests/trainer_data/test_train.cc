@@ -13,6 +13,7 @@
 #include <sstream>
 #include <thread>
 
+#include "common/command.h"
 #include "fixture.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
@@ -313,6 +314,39 @@ TEST(Train, KilledAtThreeSeededPointsResumesToTheSameFiles) {
   EXPECT_EQ(loss_rows(straight + "/losses.csv"), loss_rows(killed + "/losses.csv"));
   for (const char* f : {kModelFile, kCheckpointFile, "tasks.json", "skills.json"})
     EXPECT_EQ(slurp(straight + "/" + f), slurp(killed + "/" + f)) << f;
+}
+// `smodp train --skip-bad-demos` on real HDF5 files: one file whose demo_0 has a NaN action
+// beside a good file, and a truncated copy of the good file. Without the flag the tool stops
+// at the first bad demo with its error; with it, it names each skipped file or demo and its
+// reason, prints the count and trains on the rest.
+TEST(Train, SkipBadDemosFlagWarnsCountsAndTrainsOnTheRest) {
+  const std::string dir = test::temp_dir("train_skip_cli");
+  test::FixtureOptions nan;
+  nan.nan_action_step = 5;
+  test::write_fixture(dir + "/good.hdf5");
+  test::write_fixture(dir + "/nan.hdf5", nan);
+  const std::string good = slurp(dir + "/good.hdf5");
+  std::ofstream(dir + "/cut.hdf5", std::ios::binary) << good.substr(0, good.size() / 2);
+  std::ofstream(dir + "/ann.json")
+      << test::fixture_annotations("good").substr(0, test::fixture_annotations("good").size() - 1)
+      << "," << test::fixture_annotations("nan", nan).substr(1);
+  const std::string cmd = std::string(SMODP_CLI) + " train --config tiny --data " + dir +
+                          " --annotations " + dir + "/ann.json --steps 2 --batch 2 -q --out " +
+                          dir + "/run";
+  const auto stop = testing::run_command(cmd + " 2>&1");
+  EXPECT_NE(stop.status, 0);
+  EXPECT_NE(stop.out.find("cut.hdf5"), std::string::npos) << stop.out;
+  const auto skip = testing::run_command(cmd + " --skip-bad-demos 2>&1");
+  ASSERT_EQ(skip.status, 0) << skip.out;
+  EXPECT_NE(skip.out.find("train: warning: skipped " + dir + "/cut.hdf5"), std::string::npos)
+      << skip.out;
+  EXPECT_NE(skip.out.find("nan.hdf5:demo_0"), std::string::npos) << skip.out;
+  EXPECT_NE(skip.out.find("non-finite value at step 5"), std::string::npos) << skip.out;
+  EXPECT_NE(skip.out.find("train: skipped 2 bad demonstrations (--skip-bad-demos)"),
+            std::string::npos)
+      << skip.out;
+  EXPECT_NE(skip.out.find("train: 5 demos"), std::string::npos) << skip.out;
+  EXPECT_TRUE(fs::exists(dir + "/run/" + std::string(kModelFile)));
 }
 #endif  // SMODP_CLI
 
