@@ -12,6 +12,7 @@
 
 #include "internal.h"
 #include "smodp/annotate/annotate.h"
+#include "smodp/models/atomic_file.h"
 #include "smodp/models/diffusion.h"
 #include "smodp/models/safetensors.h"
 
