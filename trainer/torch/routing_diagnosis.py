@@ -132,12 +132,21 @@ def main(argv=None):
         x0 = data.normalize_actions(b["actions"], stats)
         a = ab[t]
         x_t = a.sqrt()[:, None, None] * x0 + (1 - a).sqrt()[:, None, None] * eps
-        # The forward of model.py, with the chunk row h_skill kept for its gradient.
-        c_tok = model.encode_context(b["images"].float(), b["proprio"], b["goal"])
-        z_hat = model.skill_predictor(c_tok)
-        h_skill = model.cond.z(z_hat)
+        # model.forward itself; hooks keep the chunk row h_skill (for its gradient) and each
+        # router's input rows (for their norms).
+        seen = {"router_in": []}
+        hooks = [model.cond.z.register_forward_hook(lambda m, i, o: seen.__setitem__("h", o))]
+        for layer in model.layers:
+            hooks.append(layer.router.register_forward_hook(
+                lambda m, i, o: seen["router_in"].append(i[0])))
+        try:
+            out = model(b["images"].float(), b["proprio"], b["goal"], x_t, t)
+        finally:
+            for h in hooks:
+                h.remove()
+        z_hat, h_skill = out["z_hat"], seen["h"]
         h_skill.retain_grad()
-        out = forward_from(model, c_tok, z_hat, h_skill, x_t, t, acc)
+        accumulate(cfg, out, seen["router_in"][0::2], acc)
         pred = (unit(z_hat.detach()) @ table.T).argmax(1).numpy()
         truth = index.step_skill[chunk_ids]
         z_correct += int((pred == truth).sum())
@@ -184,37 +193,18 @@ def main(argv=None):
     return 0
 
 
-def forward_from(model, c_tok, z_hat, h_skill, x_t, t, acc):
-    """model.SMoDP.forward from the context on, accumulating the routing measures."""
-    cfg = model.cfg
-    B, Tc = c_tok.shape[0], cfg.context_tokens
-    c = model.cond.c(z_hat)
-    tau = model.step_embedding(t)
-    chunk_row = h_skill if cfg.routing == "skill" else tau
-    h = torch.cat([c_tok, model.act.embed(x_t) + tau[:, None]], dim=1)
-    out = {"z_hat": z_hat, "logits": [], "probs": [], "kept": []}
-    for l, layer in enumerate(model.layers):
-        y, kk, v = layer.kv(h, c)
-        x = layer.attend(h, y, kk, v, model.mask)
-        T, D = x.shape[1], x.shape[2]
-        psi_ctx = layer.router(x[:, :Tc])
-        psi_chunk = layer.router(chunk_row)
-        psi = torch.cat([psi_ctx, psi_chunk[:, None].expand(B, cfg.horizon, -1)], 1)
-        p, kept, g = layer.gates(psi)
-        out["logits"].append(psi)
-        out["probs"].append(p)
-        out["kept"].append(kept)
-        with torch.no_grad():
+def accumulate(cfg, out, ctx_rows, acc):
+    """Adds one batch's expert shares, chunk logits and context-row norms to acc. ctx_rows[l]
+    is layer l's router input for the context tokens [B, T_ctx, D]."""
+    Tc = cfg.context_tokens
+    with torch.no_grad():
+        for l, (psi, p, kept) in enumerate(zip(out["logits"], out["probs"], out["kept"])):
             acc["f_ctx"][l] += kept[:, :Tc].float().sum((0, 1)).numpy()
             acc["f_chunk"][l] += kept[:, Tc].float().sum(0).numpy()
             acc["p_ctx"][l] += p[:, :Tc].sum((0, 1)).numpy()
             acc["p_chunk"][l] += p[:, Tc].sum(0).numpy()
-            acc["logit_chunk"][l].append(psi_chunk.numpy().copy())
-            acc["norm_ctx"][l] += float(x[:, :Tc].norm(dim=2).sum())
-        h = layer.moe(x.reshape(B * T, D), g.reshape(B * T, -1),
-                      kept.reshape(B * T, -1)).reshape(B, T, D)
-    out["eps_hat"] = model.head(h[:, Tc:])
-    return out
+            acc["logit_chunk"][l].append(psi[:, Tc].numpy().copy())
+            acc["norm_ctx"][l] += float(ctx_rows[l].norm(dim=2).sum())
 
 
 if __name__ == "__main__":
