@@ -11,6 +11,13 @@ set(SMODP_TESTS_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 set(SMODP_TIMEOUT_unit 120)
 set(SMODP_TIMEOUT_integration 900)
 set(SMODP_TIMEOUT_e2e 1800)
+# Under an emulator (the aarch64 build's tests run in qemu) every test runs many times slower,
+# more so beside other work: the tiers keep their ratios, not their seconds.
+if(CMAKE_CROSSCOMPILING_EMULATOR)
+  foreach(tier unit integration e2e)
+    math(EXPR SMODP_TIMEOUT_${tier} "${SMODP_TIMEOUT_${tier}} * 10")
+  endforeach()
+endif()
 
 # The labels and timeout of a tier for tests registered with add_test.
 function(smodp_test_tier tier)
