@@ -6,66 +6,9 @@
 #include <cstdlib>
 #include <vector>
 
+#include "common/alloc_counter.h"
 #include "smodp/sdk/action_limits.h"
 #include "smodp/sdk/action_scheduler.h"
-
-#if defined(__SANITIZE_ADDRESS__)
-#define SMODP_COUNT_ALLOCS 0  // the sanitizer owns malloc
-#else
-#define SMODP_COUNT_ALLOCS 1
-#endif
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocs{0};
-void note() {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
-}
-}  // namespace
-
-#if SMODP_COUNT_ALLOCS
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void __libc_free(void*);
-void* malloc(size_t n) {
-  note();
-  return __libc_malloc(n);
-}
-void* calloc(size_t a, size_t b) {
-  note();
-  return __libc_calloc(a, b);
-}
-void* realloc(void* p, size_t n) {
-  note();
-  return __libc_realloc(p, n);
-}
-void free(void* p) {
-  __libc_free(p);
-}
-}
-void* operator new(size_t n) {
-  note();
-  if (void* p = __libc_malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](size_t n) {
-  return operator new(n);
-}
-void operator delete(void* p) noexcept {
-  __libc_free(p);
-}
-void operator delete[](void* p) noexcept {
-  __libc_free(p);
-}
-void operator delete(void* p, size_t) noexcept {
-  __libc_free(p);
-}
-void operator delete[](void* p, size_t) noexcept {
-  __libc_free(p);
-}
-#endif
 
 namespace smodp::sdk {
 namespace {
