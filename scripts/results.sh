@@ -1,14 +1,25 @@
 #!/usr/bin/env bash
 # The comparisons of docs/results.md on the simulated robot, on one dataset and one budget:
-#   multi: SMoDP (skill routing) vs noise routing vs dense, and SMoDP without InterCL or IntraCL;
-#   ood:   transfer with 1, 5 and 10 demonstrations per task, frozen experts (skill predictor
-#          and routers trained from the multi SMoDP model) vs training from scratch.
+#   multi: SMoDP (skill routing) vs noise routing vs dense, and SMoDP without InterCL, without
+#          IntraCL and without both; the full model also evaluated in float32;
+#   ood:   transfer with 1, 5 and 10 demonstrations per task: frozen experts (skill predictor
+#          and routers trained from the multi SMoDP model), full fine-tuning from it, and from
+#          scratch, all with the same steps.
 # Every model is converted with int8 experts and evaluated closed loop. Results go to
-# OUT/results.json and a Markdown table on stdout.
+# OUT/results.json and a Markdown table (success with its 95 % Wilson interval) on stdout.
+#
+# Long budgets train in stretches: with STRETCH=SEC each training call stops after SEC seconds
+# with a checkpoint, and the script exits with status 75; running the same command again
+# resumes where it stopped (finished runs and evaluations are never redone). A chain:
+#   until STRETCH=3600 CONFIG=edge ... scripts/results.sh; [ $? -ne 75 ]; do :; done
 #
 # Usage: scripts/results.sh [SMODP_BINARY]
-# Environment: CONFIG (tiny), STEPS (6000), OOD_STEPS (1500), DEMOS (20), EPISODES (5),
-#              OUT (out/results), DATA (a multi dataset to reuse; collected if absent).
+# Environment: CONFIG (tiny), STEPS (6000), OOD_STEPS (1500), DEMOS (20), EPISODES (10),
+#              OUT (out/results), DATA (a multi dataset to reuse; collected if absent),
+#              TASKS (multi task indices of a sub-suite, e.g. "0 5 10 15"; default all),
+#              STRETCH (seconds per training call; 0 = train to the end), SEED (0),
+#              THREADS (2), N_EXEC (actions executed per chunk; default the model's),
+#              SKIP_OOD (1 = multi comparisons only).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMODP=${1:-build/release/apps/smodp/smodp}
@@ -16,16 +27,55 @@ CONFIG=${CONFIG:-tiny}
 STEPS=${STEPS:-6000}
 OOD_STEPS=${OOD_STEPS:-1500}
 DEMOS=${DEMOS:-20}
-EPISODES=${EPISODES:-5}
+EPISODES=${EPISODES:-10}
 OUT=${OUT:-out/results}
 DATA=${DATA:-$OUT/data_multi}
+TASKS=${TASKS:-}
+STRETCH=${STRETCH:-0}
+SEED=${SEED:-0}
+THREADS=${THREADS:-2}
+N_EXEC=${N_EXEC:-}
+SKIP_OOD=${SKIP_OOD:-0}
 mkdir -p "$OUT"
+[ -x "$SMODP" ] || { echo "results: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 
 log() { printf '\n== %s\n' "$*"; }
+unfinished=0
 
 if [ ! -f "$DATA/annotations.json" ]; then
   log "collecting multi ($DEMOS demos per task)"
   "$SMODP" sim collect --suite multi --demos "$DEMOS" --image-size 64 --out "$DATA"
+fi
+
+# A sub-suite trains on the chosen tasks' files only (links, with their annotations) and is
+# evaluated on the same tasks: the model's task table holds their names, so eval finds them.
+task_args=()
+if [ -n "$TASKS" ]; then
+  sub=$OUT/data_multi_tasks
+  /usr/bin/python3 - "$DATA" "$sub" $TASKS <<'EOF'
+import json, os, sys
+data, sub, *tasks = sys.argv[1:]
+# sim collect's tasks.json lists the whole suite in its order, as eval --tasks counts.
+suite = json.load(open(os.path.join(data, "tasks.json")))
+wanted = [suite[int(t)]["name"] for t in tasks]
+os.makedirs(sub, exist_ok=True)
+ann = json.load(open(os.path.join(data, "annotations.json")))
+keep = {}
+for name in wanted:
+    f = f"{name}_demo.hdf5"
+    src = os.path.abspath(os.path.join(data, f))
+    if not os.path.exists(src):
+        sys.exit(f"results: {src} is missing from DATA")
+    dst = os.path.join(sub, f)
+    if not os.path.lexists(dst):
+        os.symlink(src, dst)
+    keep.update({k: v for k, v in ann.items() if k.startswith(f"{name}_demo/")})
+json.dump(keep, open(os.path.join(sub, "annotations.json"), "w"))
+print(f"results: sub-suite of {len(wanted)} tasks, {len(keep)} demos: {', '.join(wanted)}")
+EOF
+  DATA=$sub
+  # shellcheck disable=SC2206
+  task_args=(--tasks $TASKS)
 fi
 
 # A config file derived from the built-in one: key=value pairs (JSON values) replaced.
@@ -44,28 +94,72 @@ json.dump(c, open(dst, "w"), indent=2)
 EOF
 }
 
-# train NAME CONFIG_FILE DATA STEPS [extra train args...]: trains, converts, remembers the
-# trainable parameter count.
+# The last step losses.csv records (0 before the first).
+steps_done() {
+  local csv=$1/losses.csv
+  [ -f "$csv" ] || { echo 0; return; }
+  tail -n 1 "$csv" | cut -d, -f1 | grep -E '^[0-9]+$' || echo 0
+}
+
+# train NAME CONFIG_FILE DATA STEPS [extra train args...]: trains (or resumes) for at most
+# STRETCH seconds, then converts once the run has all its steps. Returns 1 if unfinished.
 train() {
   local name=$1 cfg=$2 data=$3 steps=$4
   shift 4
   local run=$OUT/$name
-  if [ -f "$run/policy.smodp" ]; then return; fi
-  log "training $name ($steps steps)"
-  "$SMODP" train --config "$cfg" --data "$data" --annotations "$data/annotations.json" \
-    --steps "$steps" --batch 32 --lr 3e-4 --save-every 0 --out "$run" "$@" 2>&1 |
-    tee "$run.train.log" | grep -E "trainable|steps in|^\[#{24}\]" || true
+  if [ -f "$run/policy.smodp" ]; then return 0; fi
+  if [ "$(steps_done "$run")" -lt "$steps" ]; then
+    log "training $name ($(steps_done "$run") of $steps steps done)"
+    local extra=()
+    # --init-from only on the first stretch: later ones resume from the run's own checkpoint.
+    if [ -f "$run/checkpoint.safetensors" ]; then
+      local skip=0
+      for a in "$@"; do
+        if [ $skip = 1 ]; then skip=0; continue; fi
+        if [ "$a" = --init-from ]; then skip=1; continue; fi
+        extra+=("$a")
+      done
+    else
+      extra=("$@")
+    fi
+    "$SMODP" train --config "$cfg" --data "$data" --annotations "$data/annotations.json" \
+      --steps "$steps" --batch 32 --lr 3e-4 --seed "$SEED" --threads "$THREADS" \
+      --save-every 250 --resume --time-limit "$STRETCH" --out "$run" "${extra[@]}" 2>&1 |
+      tee -a "$run.train.log" | grep -E "trainable|steps in|time limit|^\[#{24}\]" || true
+  fi
+  if [ "$(steps_done "$run")" -lt "$steps" ]; then
+    echo "results: $name stopped at step $(steps_done "$run") of $steps (STRETCH=$STRETCH)"
+    unfinished=1
+    return 1
+  fi
+  local nx=()
+  [ -n "$N_EXEC" ] && nx=(--n-exec "$N_EXEC")
   "$SMODP" convert "$run/model.safetensors" -o "$run/policy.smodp" --quantize experts \
-    --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
+    "${nx[@]}" --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
 }
 
+# evaluate NAME SUITE [fp32]: closed loop with int8 experts (or the float32 conversion).
 evaluate() {
-  local name=$1 suite=$2
-  local run=$OUT/$name
-  if [ -f "$run/eval_$suite.json" ]; then return; fi
-  log "evaluating $name on $suite ($EPISODES episodes per task)"
-  "$SMODP" eval --model "$run/policy.smodp" --suite "$suite" --episodes "$EPISODES" \
-    --json "$run/eval_$suite.json" --quiet
+  local name=$1 suite=$2 precision=${3:-int8}
+  local run=$OUT/$name model=$OUT/$name/policy.smodp json=$OUT/$name/eval_$suite.json
+  local flags=()
+  [ -f "$model" ] || return 0
+  [ "$suite" = multi ] && flags=("${task_args[@]}")
+  if [ "$precision" = fp32 ]; then
+    model=$run/policy_fp32.smodp
+    json=$run/eval_${suite}_fp32.json
+    flags+=(--fp32)
+    if [ ! -f "$model" ]; then
+      local nx=()
+      [ -n "$N_EXEC" ] && nx=(--n-exec "$N_EXEC")
+      "$SMODP" convert "$run/model.safetensors" -o "$model" --quantize none "${nx[@]}" \
+        --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
+    fi
+  fi
+  if [ -f "$json" ]; then return 0; fi
+  log "evaluating $name on $suite, $precision ($EPISODES episodes per task)"
+  "$SMODP" eval --model "$model" --suite "$suite" --episodes "$EPISODES" "${flags[@]}" \
+    --json "$json" --quiet
 }
 
 derive smodp
@@ -73,45 +167,71 @@ derive noise 'routing="noise"'
 derive dense 'routing="dense"'
 derive no_inter 'lambda_inter=0'
 derive no_intra 'lambda_intra=0'
-for v in smodp noise dense no_inter no_intra; do
-  train "$v" "$OUT/$v.json" "$DATA" "$STEPS"
-  evaluate "$v" multi
+derive no_cl 'lambda_inter=0' 'lambda_intra=0'
+for v in smodp noise dense no_inter no_intra no_cl; do
+  if train "$v" "$OUT/$v.json" "$DATA" "$STEPS"; then
+    evaluate "$v" multi
+    [ "$v" = smodp ] && evaluate "$v" multi fp32
+  fi
 done
 
-for n in 1 5 10; do
-  d=$OUT/data_ood_$n
-  if [ ! -f "$d/annotations.json" ]; then
-    log "collecting ood ($n demos per task)"
-    "$SMODP" sim collect --suite ood --demos "$n" --image-size 64 --out "$d" --seed 17 --quiet
-  fi
-  train "ood${n}_frozen" "$OUT/smodp.json" "$d" "$OOD_STEPS" \
-    --init-from "$OUT/smodp/model.safetensors" --freeze experts
-  evaluate "ood${n}_frozen" ood
-  train "ood${n}_scratch" "$OUT/smodp.json" "$d" "$OOD_STEPS"
-  evaluate "ood${n}_scratch" ood
-done
+if [ "$SKIP_OOD" != 1 ] && [ -f "$OUT/smodp/policy.smodp" ]; then
+  for n in 1 5 10; do
+    d=$OUT/data_ood_$n
+    if [ ! -f "$d/annotations.json" ]; then
+      log "collecting ood ($n demos per task)"
+      "$SMODP" sim collect --suite ood --demos "$n" --image-size 64 --out "$d" --seed 17 --quiet
+    fi
+    base=(--init-from "$OUT/smodp/model.safetensors")
+    train "ood${n}_frozen" "$OUT/smodp.json" "$d" "$OOD_STEPS" "${base[@]}" --freeze experts &&
+      evaluate "ood${n}_frozen" ood
+    train "ood${n}_finetune" "$OUT/smodp.json" "$d" "$OOD_STEPS" "${base[@]}" &&
+      evaluate "ood${n}_finetune" ood
+    train "ood${n}_scratch" "$OUT/smodp.json" "$d" "$OOD_STEPS" && evaluate "ood${n}_scratch" ood
+  done
+fi
 
 /usr/bin/python3 - "$OUT" <<'EOF'
-import glob, json, os, re, sys
+import glob, json, math, os, re, sys
 out = sys.argv[1]
+
+def wilson(k, n, z=1.96):
+    if n == 0:
+        return 0.0, 0.0
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
 rows = {}
 for log in sorted(glob.glob(os.path.join(out, "*.train.log"))):
     name = os.path.basename(log)[: -len(".train.log")]
     text = open(log, errors="replace").read()
     m = re.search(r"(\d+) trainable of (\d+) parameters", text)
     r = {"trainable": int(m.group(1)), "parameters": int(m.group(2))} if m else {}
-    for suite in ("multi", "ood"):
-        p = os.path.join(out, name, f"eval_{suite}.json")
+    for key, f in (("multi", "eval_multi.json"), ("multi fp32", "eval_multi_fp32.json"),
+                   ("ood", "eval_ood.json")):
+        p = os.path.join(out, name, f)
         if os.path.exists(p):
             e = json.load(open(p))
-            r[suite] = {"success_rate": e["success_rate"], "episodes": e.get("episodes")}
+            k, n = e["successes"], e["episodes"]
+            lo, hi = wilson(k, n)
+            r[key] = {"success_rate": e["success_rate"], "successes": k, "episodes": n,
+                      "wilson95": [lo, hi]}
     rows[name] = r
 json.dump(rows, open(os.path.join(out, "results.json"), "w"), indent=2)
-print("| run | trainable parameters | suite | success |")
-print("|---|---|---|---|")
+print("| run | trainable parameters | suite | success | 95 % interval |")
+print("|---|---|---|---|---|")
 for name, r in rows.items():
-    for suite in ("multi", "ood"):
-        if suite in r:
-            print(f"| {name} | {r.get('trainable', '?')} | {suite} | "
-                  f"{100 * r[suite]['success_rate']:.1f}% of {r[suite]['episodes']} |")
+    for key in ("multi", "multi fp32", "ood"):
+        if key in r:
+            s = r[key]
+            print(f"| {name} | {r.get('trainable', '?')} | {key} | "
+                  f"{100 * s['success_rate']:.1f} % ({s['successes']}/{s['episodes']}) | "
+                  f"{100 * s['wilson95'][0]:.1f}-{100 * s['wilson95'][1]:.1f} % |")
 EOF
+if [ "$unfinished" = 1 ]; then
+  echo "results: some runs are unfinished; run the same command again to continue"
+  exit 75
+fi

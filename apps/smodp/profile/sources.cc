@@ -12,7 +12,7 @@
 #if SMODP_PROFILE_HAVE_SIM
 #include "smodp/models/text_encoder.h"
 #include "smodp/sim/env.h"
-#include "smodp/sim/expert.h"
+#include "smodp/sim/skill_from_state.h"
 #include "smodp/sim/tasks.h"
 #endif
 
@@ -84,19 +84,18 @@ void run_sim(Session& s, const std::string& suite_name, int episodes, int limit,
         goal = runtime::Goal::raw(goal_vec.data(), cfg.text_dim);
       }
       sim::SimEnv env(task, S);
-      sim::ScriptedExpert shadow(task, seed + e, 0.0f);
       env.reset(sim::initial_state(suite, static_cast<int>(ti), e));
+      const sim::SkillFromState labeller(task, env);
       std::vector<std::vector<uint8_t>> history(2 * F, std::vector<uint8_t>(frame));
       std::vector<const uint8_t*> images(2 * F);
       std::vector<float> chunk(static_cast<size_t>(cfg.horizon) * cfg.action_dim);
       sim::Observation ob;
-      float proprio[9], ignored[7];
+      float proprio[9];
       int in_chunk = n_exec, k = 0;
       bool first = true;
       const std::string source = "episode " + task.name + "/" + std::to_string(e);
       while (!env.done()) {
         env.observe(&ob);
-        shadow.act(env, ignored);  // the label of the skill the state calls for
         for (int v = 0; v < 2; ++v) {
           const auto& img = v == 0 ? ob.agentview : ob.eye_in_hand;
           if (first) {
@@ -118,7 +117,7 @@ void run_sim(Session& s, const std::string& suite_name, int episodes, int limit,
           obs.image_width = obs.image_height = S;
           obs.proprio = proprio;
           obs.proprio_dim = 9;
-          const int sk = shadow.skill();
+          const int sk = labeller.skill(env);  // the skill this state calls for
           const std::string truth =
               sk >= 0 && sk < static_cast<int>(labels.size()) ? labels[sk] : "";
           const auto& r = s.act(obs, goal, seed * 1000003 + (ti << 20) + (e << 10) + k, source,

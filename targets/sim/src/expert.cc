@@ -3,13 +3,15 @@
 #include <algorithm>
 #include <cmath>
 
+#include "expert_geometry.h"
+
 namespace smodp::sim {
 namespace {
 
-constexpr double kCarryHeight = 0.16;   // hand height while carrying
-constexpr double kAboveObject = 0.10;   // hand above the object's top when approaching
-constexpr double kGraspOffset = 0.048;  // hand above the object's centre when grasping
-constexpr double kTolerance = 0.006;
+using geometry::kAboveObject;
+using geometry::kCarryHeight;
+using geometry::kGraspOffset;
+using geometry::kTolerance;
 constexpr int kCloseSteps = 8;
 constexpr int kOpenSteps = 6;
 constexpr double kPositionGain = 0.5;

@@ -5,6 +5,7 @@
 
 #include "smodp/sim/env.h"
 #include "smodp/sim/expert.h"
+#include "smodp/sim/skill_from_state.h"
 #include "smodp/sim/tasks.h"
 
 namespace smodp::sim {
@@ -22,6 +23,58 @@ bool run_expert(const Suite& s, int task, int state, int* steps = nullptr) {
   }
   if (steps) *steps = env.steps();
   return env.success();
+}
+
+// The skills SkillFromState names along one expert episode, the steps on which it names the
+// expert's own skill, and the run-length sequence of its labels without runs shorter than 3.
+struct LabelRun {
+  bool success = false;
+  int steps = 0, agree = 0;
+  std::vector<int> sequence;
+};
+LabelRun label_expert_episode(const Suite& s, int task, int state) {
+  SimEnv env(s.tasks[task], 0);
+  env.reset(initial_state(s, task, state));
+  ScriptedExpert ex(s.tasks[task], 17 + state);
+  SkillFromState labeller(s.tasks[task], env);
+  LabelRun r;
+  std::vector<int> labels;
+  float a[7], run[7];
+  while (!env.done()) {
+    const int named = labeller.skill(env);
+    ex.act(env, a, run);
+    r.agree += named == ex.skill();
+    ++r.steps;
+    labels.push_back(named);
+    env.step(run);
+  }
+  r.success = env.success();
+  for (size_t i = 0; i < labels.size();) {
+    size_t j = i;
+    while (j < labels.size() && labels[j] == labels[i]) ++j;
+    if (j - i >= 3 && (r.sequence.empty() || r.sequence.back() != labels[i]))
+      r.sequence.push_back(labels[i]);
+    i = j;
+  }
+  return r;
+}
+
+// Closed-loop profiling labels chunks with the skill the state calls for. Along the expert's
+// own path that must be the expert's skill nearly always, in the task's order.
+TEST(SkillFromState, FollowsTheExpertsSkillsInOrder) {
+  for (const char* name : {"multi", "long"}) {
+    const auto s = make_suite(name);
+    for (int t : {0, 1, 2}) {
+      const auto r = label_expert_episode(s, t, 0);
+      ASSERT_TRUE(r.success) << name << " task " << t << ": pick an episode the expert solves";
+      std::vector<int> expected;
+      for (size_t k = 0; k < s.tasks[t].skill_labels().size(); ++k)
+        expected.push_back(static_cast<int>(k));
+      EXPECT_EQ(r.sequence, expected) << name << " task " << t;
+      EXPECT_GE(r.agree, 0.85 * r.steps)
+          << name << " task " << t << ": " << r.agree << " of " << r.steps << " steps";
+    }
+  }
 }
 
 TEST(Suites, HaveTasksAndSkills) {
