@@ -5,46 +5,81 @@
 #      robot) and its tests;
 #   2. installed into a scratch prefix, the examples built and run against it; the Debian
 #      packages built, unpacked, linked against, and the packaged tool run on a CPU without AVX;
-#   3. the loader's corrupt-file tests again under AddressSanitizer (runtime-only build);
-#   4. every parser fuzzed for 30 s (libFuzzer with ASan and UBSan, clang) from the committed
-#      seed corpora, after replaying the inputs of crashes found before (docs/reliability.md);
-#   5. the runtime and SDK library cross-built for aarch64, tests under qemu-aarch64, and the
+#   3. the whole project built with AddressSanitizer and UBSan (clang; the same build holds the
+#      fuzz targets) and its tests, but for the few left out in docs/reliability.md;
+#   4. every parser fuzzed for a fixed number of executions (about 30 s each; libFuzzer, from
+#      the committed seed corpora, after replaying the inputs of crashes found before);
+#   5. the multi-threaded suites (thread pool, DDS node, C API, annotator) under
+#      ThreadSanitizer;
+#   6. the runtime and SDK library cross-built for aarch64, tests under qemu-aarch64, and the
 #      arm64 packages linked by the C example run under qemu-aarch64.
+# Each stage prints its time, and the end the total (docs/reliability.md has the figures).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
 jobs=$(nproc)
 scratch=$root/build/package_tests
+supp=$root/tests/sanitizers
+
+stage_name=""
+stage_start=$SECONDS
+stage() {
+  if [ -n "$stage_name" ]; then
+    echo "== $stage_name: $((SECONDS - stage_start)) s"
+  fi
+  stage_name=$1
+  stage_start=$SECONDS
+  [ -n "$stage_name" ] && echo "== $stage_name"
+  return 0
+}
 
 bash scripts/setup.sh
 
-echo "== [1/5] full build and tests"
+stage "[1/6] full build and tests"
 cmake -S . -B build/ci -G Ninja -DCMAKE_BUILD_TYPE=Release -DSMODP_TRAINER_NATIVE=OFF
 cmake --build build/ci -j"$jobs"
 (cd build/ci && ctest --output-on-failure -j"$jobs")
 
-echo "== [2/5] installed SDK, examples and amd64 packages"
+stage "[2/6] installed SDK, examples and amd64 packages"
 bash tests/package/install_test.sh build/ci "$scratch/install"
 bash tests/package/deb_test.sh build/ci "$scratch/deb_amd64"
 
-echo "== [3/5] runtime tests under AddressSanitizer"
-cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSMODP_RUNTIME_ONLY=ON \
-  -DSMODP_ASAN=ON
+stage "[3/6] the whole project under AddressSanitizer and UBSan"
+# Benchmarks are not built (no ctest suite runs them). Left out of ctest, with the reasons in
+# docs/reliability.md: the end-to-end demo script, the tests that assert real-time rates, the
+# PyTorch reference (Python only) and the allocation counters (they replace malloc, as ASan
+# does).
+cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang \
+  -DCMAKE_CXX_COMPILER=clang++ -DSMODP_FUZZ=ON -DSMODP_BUILD_BENCH=OFF -DSMODP_TRAINER_NATIVE=OFF
 cmake --build build/asan -j"$jobs"
-(cd build/asan && ctest --output-on-failure -j"$jobs")
+(cd build/asan &&
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 LSAN_OPTIONS=suppressions=$supp/lsan.supp \
+  UBSAN_OPTIONS=print_stacktrace=1 \
+  ctest --output-on-failure -j"$jobs" \
+    -E '^(e2e_demo_quick|torch_.*|EvalViaDds\..*|Realtime\..*|(Profiler)?Alloc\..*|NodeTest\.Burst.*)$')
 
-echo "== [4/5] fuzzing every parser, 30 s each"
-# No simulator, DDS or benchmarks: the fuzz targets compile the node's checks from its sources.
-cmake -S . -B build/fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang \
-  -DCMAKE_CXX_COMPILER=clang++ -DSMODP_FUZZ=ON -DSMODP_BUILD_SIM=OFF -DSMODP_WITH_DDS=OFF \
-  -DSMODP_BUILD_BENCH=OFF -DSMODP_TRAINER_NATIVE=OFF
-cmake --build build/fuzz -j"$jobs" --target fuzz_seed fuzz_loader fuzz_safetensors fuzz_config \
-  fuzz_annotations fuzz_answer fuzz_node_checks fuzz_hdf5_demos
-bash tests/fuzz/run.sh build/fuzz 30
+stage "[4/6] fuzzing every parser, a fixed number of executions each"
+bash tests/fuzz/run.sh build/asan
 
-echo "== [5/5] aarch64 cross build, tests and packages under qemu-aarch64"
+stage "[5/6] multi-threaded suites under ThreadSanitizer"
+# The tool without the trainer and the simulator: the node, the C API's model fixture and the
+# annotator need neither, and compiling the trainer a third time would double this stage.
+cmake -S . -B build/tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang \
+  -DCMAKE_CXX_COMPILER=clang++ -DSMODP_SANITIZE=thread -DSMODP_BUILD_TRAINER=OFF \
+  -DSMODP_BUILD_SIM=OFF -DSMODP_BUILD_BENCH=OFF
+cmake --build build/tsan -j"$jobs" --target smodp runtime_policy_test smodp_dds_node_test \
+  smodp_dds_limits_test smodp_capi_test smodp_capi_exec_test annotate_server_test
+(cd build/tsan &&
+  TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$supp/tsan.supp" \
+  ctest --output-on-failure -j"$jobs" \
+    -R '^((Policy|NodeTest|NodeLimits|AnnotateServer)\..*|smodp_capi_(model|test|exec_test))$' \
+    -E '^NodeTest\.Burst.*$')
+
+stage "[6/6] aarch64 cross build, tests and packages under qemu-aarch64"
 cmake -S . -B build/aarch64 -G Ninja -DCMAKE_BUILD_TYPE=Release -DSMODP_RUNTIME_ONLY=ON \
   -DCMAKE_TOOLCHAIN_FILE="$root/targets/aarch64/toolchain.cmake"
 cmake --build build/aarch64 -j"$jobs"
 (cd build/aarch64 && ctest --output-on-failure -j"$jobs")
 bash tests/package/deb_test.sh build/aarch64 "$scratch/deb_arm64"
+stage ""
+echo "== all stages passed in $SECONDS s"

@@ -39,10 +39,14 @@ std::string answer(const std::vector<std::string>& skills, const std::vector<dou
          j.dump(4) + after;
 }
 
+// The responses as a vector, not a json: `json x = {one}` is the array [one] with GCC but a copy
+// of `one` with clang, so a rule with one recorded response broke the clang (sanitizer) build.
 json rule(const std::string& task, int stage, const std::string& duration, int frames,
-          json responses, const std::vector<std::string>& skills = {}) {
-  json r = {{"task", task},     {"stage", stage},         {"duration", duration},
-            {"frames", frames}, {"responses", responses}, {"skills", skills}};
+          const std::vector<json>& responses, const std::vector<std::string>& skills = {}) {
+  json list = json::array();
+  for (const auto& r : responses) list.push_back(r);
+  json r = {{"task", task},     {"stage", stage},    {"duration", duration},
+            {"frames", frames}, {"responses", list}, {"skills", skills}};
   return r;
 }
 json content(const std::string& text) {
@@ -218,9 +222,9 @@ TEST_F(AnnotateServer, BadAnswersAreQuotedBackUntilOneIsValid) {
   gapped.replace(gapped.rfind("4.0"), 3, "4.5");  // skill 3 starts after 2 ends
   std::string wrong_count = answer(kBowlSkills, {0, 2.5, 4, 7.5});
   wrong_count.replace(wrong_count.find("\"task_skill_count\": 3"), 21, "\"task_skill_count\": 2");
-  const json stage1 = {content("<ANSWER> The robot reaches the bowl and lifts it. </ANSWER>"),
-                       content(wrong_count), content(overlapping), content(gapped),
-                       content(answer(kBowlSkills, {0, 2.5, 4, 7.5}))};
+  const std::vector<json> stage1 = {
+      content("<ANSWER> The robot reaches the bowl and lifts it. </ANSWER>"), content(wrong_count),
+      content(overlapping), content(gapped), content(answer(kBowlSkills, {0, 2.5, 4, 7.5}))};
   std::vector<std::string> changed = kBowlSkills;
   changed[1] = "grasp the bowl";
   const json rules = {
@@ -288,7 +292,7 @@ TEST_F(AnnotateServer, ExhaustedRetriesFailClearlyAndAResumeSendsOnlyWhatIsMissi
     EXPECT_EQ(report["summary"]["failed"], 1);
     EXPECT_FALSE(read_annotation_file(o.out_path).count("put_bowl/demo_1"));
   }
-  rules[1]["responses"] = {content(answer(kBowlSkills, {0, 3, 4.5, 8}))};
+  rules[1]["responses"] = json::array({content(answer(kBowlSkills, {0, 3, 4.5, 8}))});
   FakeVlm vlm(scenario(rules), dir_.string());
   o.endpoint = vlm.endpoint();
   const AnnotateResult r = annotate(o);
@@ -302,7 +306,8 @@ TEST_F(AnnotateServer, ExhaustedRetriesFailClearlyAndAResumeSendsOnlyWhatIsMissi
 }
 
 TEST_F(AnnotateServer, FailedDiscoverySkipsTheRestOfTheTask) {
-  const json rules = {rule(kDrawerTask, 1, "5.0", 20, {content("I cannot see a drawer.")})};
+  const json rules =
+      json::array({rule(kDrawerTask, 1, "5.0", 20, {content("I cannot see a drawer.")})});
   FakeVlm vlm(scenario(rules), dir_.string());
   AnnotateOptions o = options(vlm, {drawer_});
   o.retries = 1;
