@@ -20,6 +20,10 @@ root=$(pwd)
 jobs=$(nproc)
 scratch=$root/build/package_tests
 supp=$root/tests/sanitizers
+# Sanitizer builds at -O1 with line tables only: reports still name file and line, and the
+# clang build of the whole project takes about half the time it takes at -O2 -g.
+san_flags=(-DCMAKE_C_FLAGS_RELEASE="-O1 -gline-tables-only -DNDEBUG"
+           -DCMAKE_CXX_FLAGS_RELEASE="-O1 -gline-tables-only -DNDEBUG")
 
 stage_name=""
 stage_start=$SECONDS
@@ -49,8 +53,9 @@ stage "[3/6] the whole project under AddressSanitizer and UBSan"
 # docs/reliability.md: the end-to-end demo script, the tests that assert real-time rates, the
 # PyTorch reference (Python only) and the allocation counters (they replace malloc, as ASan
 # does).
-cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang \
-  -DCMAKE_CXX_COMPILER=clang++ -DSMODP_FUZZ=ON -DSMODP_BUILD_BENCH=OFF -DSMODP_TRAINER_NATIVE=OFF
+cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=Release "${san_flags[@]}" \
+  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DSMODP_FUZZ=ON -DSMODP_BUILD_BENCH=OFF \
+  -DSMODP_TRAINER_NATIVE=OFF
 cmake --build build/asan -j"$jobs"
 (cd build/asan &&
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 LSAN_OPTIONS=suppressions=$supp/lsan.supp \
@@ -64,8 +69,8 @@ bash tests/fuzz/run.sh build/asan
 stage "[5/6] multi-threaded suites under ThreadSanitizer"
 # The tool without the trainer and the simulator: the node, the C API's model fixture and the
 # annotator need neither, and compiling the trainer a third time would double this stage.
-cmake -S . -B build/tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang \
-  -DCMAKE_CXX_COMPILER=clang++ -DSMODP_SANITIZE=thread -DSMODP_BUILD_TRAINER=OFF \
+cmake -S . -B build/tsan -G Ninja -DCMAKE_BUILD_TYPE=Release "${san_flags[@]}" \
+  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DSMODP_SANITIZE=thread -DSMODP_BUILD_TRAINER=OFF \
   -DSMODP_BUILD_SIM=OFF -DSMODP_BUILD_BENCH=OFF
 cmake --build build/tsan -j"$jobs" --target smodp runtime_policy_test smodp_dds_node_test \
   smodp_dds_limits_test smodp_capi_test smodp_capi_exec_test annotate_server_test

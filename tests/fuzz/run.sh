@@ -17,9 +17,9 @@ here=$(cd "$(dirname "$0")" && pwd)
 targets=(fuzz_loader fuzz_safetensors fuzz_config fuzz_annotations fuzz_answer fuzz_node_checks
          fuzz_hdf5_demos)
 # Executions per target: about 30 s each here.
-declare -A runs=([fuzz_loader]=6000 [fuzz_safetensors]=10000 [fuzz_config]=8000
-                 [fuzz_annotations]=24000 [fuzz_answer]=14000 [fuzz_node_checks]=250000
-                 [fuzz_hdf5_demos]=3000)
+declare -A runs=([fuzz_loader]=200000 [fuzz_safetensors]=350000 [fuzz_config]=400000
+                 [fuzz_annotations]=400000 [fuzz_answer]=250000 [fuzz_node_checks]=400000
+                 [fuzz_hdf5_demos]=2100)
 for t in "${targets[@]}"; do
   bin=$build/tests/fuzz/$t
   [ -x "$bin" ] || { echo "fuzz: $bin is missing (configure with -DSMODP_FUZZ=ON)"; exit 1; }
