@@ -56,10 +56,17 @@ int run_eval(int argc, char** argv) {
   o.progress = !quiet;
   try {
     const auto r = sim::evaluate(o);
-    for (const auto& t : r.tasks)
-      std::printf("  %-58s %2d/%-2d\n", t.instruction.c_str(), t.successes, t.episodes);
+    for (const auto& t : r.tasks) {
+      std::printf("  %-58s %2d/%-2d", t.instruction.c_str(), t.successes, t.episodes);
+      if (t.goals_per_episode > 1)
+        std::printf("  goals %d/%d", t.goals_reached, t.goals_per_episode * t.episodes);
+      std::printf("\n");
+    }
     std::printf("success rate %.3f (%d/%d episodes), %.1f s, policy %.2f ms per chunk (median)\n",
                 r.success_rate, r.successes, r.episodes, r.seconds, r.act_ms_median);
+    if (r.goals > r.episodes)  // tasks of several pick-and-place steps: how far episodes got
+      std::printf("goals reached %d/%d (%.1f%%)\n", r.goals_reached, r.goals,
+                  100.0 * r.goals_reached / r.goals);
     if (!json_out.empty()) {
       std::ofstream f(json_out);
       f << r.to_json() << "\n";

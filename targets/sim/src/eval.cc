@@ -34,6 +34,7 @@ struct EpisodeOutcome {
   bool success = false;
   bool unstable = false;
   int steps = 0;
+  int goals_reached = 0;  // goals satisfied at some step, of the task's goals
   std::vector<double> act_ms;
 };
 
@@ -74,6 +75,7 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
   int in_chunk = n_exec, chunk_index = 0;
   bool first = true;
   std::string skill;
+  std::vector<bool> reached(task.goals.size(), false);
   while (!env.done()) {
     env.observe(&ob);
     for (int v = 0; v < 2; ++v) {
@@ -113,7 +115,10 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
     if (strip) strip->add(ob.agentview, ob.eye_in_hand, S, env.steps(), skill);
     env.step(chunk.data() + static_cast<size_t>(in_chunk) * cfg.action_dim);
     ++in_chunk;
+    for (size_t g = 0; g < reached.size(); ++g)
+      reached[g] = reached[g] || env.goal_satisfied(static_cast<int>(g));
   }
+  out.goals_reached = static_cast<int>(std::count(reached.begin(), reached.end(), true));
   out.success = env.success();
   out.unstable = env.unstable();
   out.steps = env.steps();
@@ -134,6 +139,8 @@ std::string EvalResult::to_json() const {
   j["seconds"] = seconds;
   j["chunks"] = chunks;
   j["act_ms_median"] = act_ms_median;
+  j["goals"] = goals;
+  j["goals_reached"] = goals_reached;
   nlohmann::ordered_json ts = nlohmann::ordered_json::array();
   for (const auto& t : tasks) {
     nlohmann::ordered_json e;
@@ -143,6 +150,8 @@ std::string EvalResult::to_json() const {
     e["episodes"] = t.episodes;
     e["successes"] = t.successes;
     e["mean_steps"] = t.mean_steps;
+    e["goals_per_episode"] = t.goals_per_episode;
+    e["goals_reached"] = t.goals_reached;
     ts.push_back(e);
   }
   j["tasks"] = ts;
@@ -210,11 +219,15 @@ EvalResult evaluate(const EvalOptions& o) {
             strip = std::make_unique<SheetStrip>(sheet_dir, static_cast<int>(j),
                                                  suite.tasks[job.task].instruction);
           const auto r = run_episode(*runner, *env, suite, job.task, job.episode, o, strip.get());
-          const std::string line =
-              json{{"task", job.task},       {"episode", job.episode}, {"success", r.success},
-                   {"unstable", r.unstable}, {"steps", r.steps},       {"act_ms", r.act_ms}}
-                  .dump() +
-              "\n";
+          const std::string line = json{{"task", job.task},
+                                        {"episode", job.episode},
+                                        {"success", r.success},
+                                        {"unstable", r.unstable},
+                                        {"steps", r.steps},
+                                        {"act_ms", r.act_ms},
+                                        {"goals_reached", r.goals_reached}}
+                                       .dump() +
+                                   "\n";
           if (::write(fds[1], line.data(), line.size()) != static_cast<ssize_t>(line.size()))
             rc = 1;
         }
@@ -248,6 +261,7 @@ EvalResult evaluate(const EvalOptions& o) {
       tr.successes += j["success"].get<bool>();
       res.unstable_episodes += j["unstable"].get<bool>();
       tr.mean_steps += j["steps"].get<int>();
+      tr.goals_reached += j["goals_reached"].get<int>();
       for (double x : j["act_ms"]) act_ms.push_back(x);
       ++done;
       const double s = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -270,7 +284,10 @@ EvalResult evaluate(const EvalOptions& o) {
     TaskResult tr = per[t];
     tr.name = suite.tasks[t].name;
     tr.instruction = suite.tasks[t].instruction;
+    tr.goals_per_episode = static_cast<int>(suite.tasks[t].goals.size());
     if (tr.episodes) tr.mean_steps /= tr.episodes;
+    res.goals += tr.goals_per_episode * tr.episodes;
+    res.goals_reached += tr.goals_reached;
     res.episodes += tr.episodes;
     res.successes += tr.successes;
     res.tasks.push_back(tr);

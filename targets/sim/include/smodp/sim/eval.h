@@ -30,6 +30,9 @@ struct TaskResult {
   std::string name, instruction;
   int episodes = 0, successes = 0;
   double mean_steps = 0;
+  // Goals (pick-and-place steps) per episode, and how many were satisfied at some step over
+  // the task's episodes: the progress of episodes that do not finish (the `long` suite).
+  int goals_per_episode = 0, goals_reached = 0;
 };
 
 struct EvalResult {
@@ -42,6 +45,7 @@ struct EvalResult {
   double seconds = 0;
   double act_ms_median = 0;  // policy latency per chunk, over all chunks
   int64_t chunks = 0;
+  int goals = 0, goals_reached = 0;  // over all episodes (TaskResult)
   std::string to_json() const;
 };
 
