@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs every fuzz target of a -DSMODP_FUZZ=ON build for a fixed number of executions from its
 # committed seed corpus (tests/fuzz/corpus/<target>), after replaying the inputs of crashes found
-# and fixed (tests/fuzz/regressions/<target>). With the fixed seed and count a CI pass explores
-# the same inputs every time, so a pass or a failure is reproducible; the counts are about 30 s
+# and fixed (tests/fuzz/regressions/<target>). With the fixed seed and count every CI pass does
+# the same work and explores nearly the same inputs (measured: the corpora end a few inputs
+# apart between runs); the counts are about 30 s
 # of each target on the 2-core CI machine (docs/reliability.md). A wall-time cap per target is
 # only a safety net for a much slower machine: a run it stops is reported, not failed. Prints
 # executions and corpus size per target; exits non-zero on the first crash, leak, UBSan finding
