@@ -101,8 +101,9 @@ steps_done() {
   tail -n 1 "$csv" | cut -d, -f1 | grep -E '^[0-9]+$' || echo 0
 }
 
-# train NAME CONFIG_FILE DATA STEPS [extra train args...]: trains (or resumes) for at most
-# STRETCH seconds, then converts once the run has all its steps. Returns 1 if unfinished.
+# train NAME CONFIG_FILE DATA STEPS [extra train args...]: trains (or resumes: a resumed run
+# ignores --init-from) for at most STRETCH seconds, then converts once the run has all its
+# steps. Returns 1 if unfinished.
 train() {
   local name=$1 cfg=$2 data=$3 steps=$4
   shift 4
@@ -110,21 +111,9 @@ train() {
   if [ -f "$run/policy.smodp" ]; then return 0; fi
   if [ "$(steps_done "$run")" -lt "$steps" ]; then
     log "training $name ($(steps_done "$run") of $steps steps done)"
-    local extra=()
-    # --init-from only on the first stretch: later ones resume from the run's own checkpoint.
-    if [ -f "$run/checkpoint.safetensors" ]; then
-      local skip=0
-      for a in "$@"; do
-        if [ $skip = 1 ]; then skip=0; continue; fi
-        if [ "$a" = --init-from ]; then skip=1; continue; fi
-        extra+=("$a")
-      done
-    else
-      extra=("$@")
-    fi
     "$SMODP" train --config "$cfg" --data "$data" --annotations "$data/annotations.json" \
       --steps "$steps" --batch 32 --lr 3e-4 --seed "$SEED" --threads "$THREADS" \
-      --save-every 250 --resume --time-limit "$STRETCH" --out "$run" "${extra[@]}" 2>&1 |
+      --save-every 250 --resume --time-limit "$STRETCH" --out "$run" "$@" 2>&1 |
       tee -a "$run.train.log" | grep -E "trainable|steps in|time limit|^\[#{24}\]" || true
   fi
   if [ "$(steps_done "$run")" -lt "$steps" ]; then
@@ -132,10 +121,15 @@ train() {
     unfinished=1
     return 1
   fi
-  local nx=()
+  convert "$name" experts "$run/policy.smodp"
+}
+
+# convert NAME QUANTIZE OUT: the run's model with its tables (and N_EXEC, if set).
+convert() {
+  local run=$OUT/$1 nx=()
   [ -n "$N_EXEC" ] && nx=(--n-exec "$N_EXEC")
-  "$SMODP" convert "$run/model.safetensors" -o "$run/policy.smodp" --quantize experts \
-    "${nx[@]}" --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
+  "$SMODP" convert "$run/model.safetensors" -o "$3" --quantize "$2" "${nx[@]}" \
+    --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
 }
 
 # evaluate NAME SUITE [fp32]: closed loop with int8 experts (or the float32 conversion).
@@ -149,12 +143,7 @@ evaluate() {
     model=$run/policy_fp32.smodp
     json=$run/eval_${suite}_fp32.json
     flags+=(--fp32)
-    if [ ! -f "$model" ]; then
-      local nx=()
-      [ -n "$N_EXEC" ] && nx=(--n-exec "$N_EXEC")
-      "$SMODP" convert "$run/model.safetensors" -o "$model" --quantize none "${nx[@]}" \
-        --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
-    fi
+    [ -f "$model" ] || convert "$name" none "$model"
   fi
   if [ -f "$json" ]; then return 0; fi
   log "evaluating $name on $suite, $precision ($EPISODES episodes per task)"
