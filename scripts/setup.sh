@@ -11,7 +11,7 @@ packages=(
   cyclonedds-dev cyclonedds-tools
   libmujoco-dev libosmesa6-dev
   libcurl4-openssl-dev
-  python3-torch python3-numpy python3-h5py
+  python3-torch python3-onnx python3-numpy python3-h5py
   crossbuild-essential-arm64 qemu-user-static
 )
 SUDO=""

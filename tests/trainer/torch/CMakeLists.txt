@@ -33,3 +33,4 @@ smodp_torch_test(torch_parity integration parity_test.py ${smodp_arg} ${cpp_arg}
 smodp_torch_test(torch_train_ddp integration train_ddp_test.py ${smodp_arg})
 smodp_torch_test(torch_stream_data integration stream_data_test.py)
 smodp_torch_test(torch_train_stream integration train_stream_test.py)
+smodp_torch_test(torch_onnx_export integration onnx_export_test.py ${smodp_arg})
