@@ -198,7 +198,7 @@ class Exporter:
                                          keepdims=1)])
         return val, idx
 
-    def token_moe(self, g, x, l, n_rows):
+    def token_moe(self, g, x, l):
         """Context rows x [N, D], each routing itself: per expert, the rows that chose it are
         gathered, run through the expert and added back (NonZero -> Gather -> Gemm ->
         ScatterND), so an expert computes only its own rows as the runtime's dispatch does."""
@@ -259,8 +259,9 @@ class Exporter:
         x = g.op("Transpose", [g.op("Reshape", [x, g.ints("s.images", [N, S, S, 3])])],
                  perm=[0, 3, 1, 2])
         x = g.op("Mul", [x, g.const("c.inv255", 1.0 / 255.0)])
-        x = g.op("Sub", [x, g.const("norm.image_mean", self.w("norm.image_mean").reshape(1, 3, 1, 1))])
-        x = g.op("Div", [x, g.const("norm.image_std", self.w("norm.image_std").reshape(1, 3, 1, 1))])
+        per_channel = lambda name: g.const(name, self.w(name).reshape(1, 3, 1, 1))  # noqa: E731
+        x = g.op("Sub", [x, per_channel("norm.image_mean")])
+        x = g.op("Div", [x, per_channel("norm.image_std")])
         ch, side = cfg.cnn_channels, S // 2
         y = g.op("Relu", [self.group_norm(g, self.conv(g, x, "vision.stem", 2), "vision.stem_norm",
                                           ch[0], side)])
@@ -278,17 +279,18 @@ class Exporter:
         y = g.op("AveragePool", [y], kernel_shape=[cell, cell], strides=[cell, cell])
         y = g.op("Transpose", [g.op("Reshape", [y, g.ints("s.cells", [N, ch[-1], grid * grid])])],
                  perm=[0, 2, 1])
-        tok = self.linear(g, g.op("Reshape", [y, g.ints("s.cell_rows", [-1, ch[-1]])]), "vision.proj")
+        tok = self.linear(g, g.op("Reshape", [y, g.ints("s.cell_rows", [-1, ch[-1]])]),
+                          "vision.proj")
         view = np.repeat(self.w("vision.view_embed"), cfg.n_frames, axis=0)[:, None, :]
         tok = g.op("Add", [g.op("Reshape", [tok, g.ints("s.img_cells", [N, grid * grid, D])]),
                            g.const("vision.view_embed_per_image", view)])
         tok = g.op("Reshape", [tok, g.ints("s.rows_d", [-1, D])])
         sd = self.w("norm.proprio_std")
         sd = np.where(sd < KMIN_PROPRIO_STD, 1.0, sd).astype(np.float32)
-        pn = g.op("Div", [g.op("Sub", [proprio, g.const("norm.proprio_mean", self.w("norm.proprio_mean"))]),
-                          g.const("norm.proprio_std_used", sd)])
-        C = g.op("Concat", [tok, self.linear(g, pn, "ctx.proprio"), self.linear(g, goal, "ctx.goal")],
-                 axis=0)
+        mean = g.const("norm.proprio_mean", self.w("norm.proprio_mean"))
+        pn = g.op("Div", [g.op("Sub", [proprio, mean]), g.const("norm.proprio_std_used", sd)])
+        C = g.op("Concat", [tok, self.linear(g, pn, "ctx.proprio"),
+                            self.linear(g, goal, "ctx.goal")], axis=0)
         C = g.op("Add", [C, g.const("ctx.pos", self.w("ctx.pos"))])
         # §4: the query row depends on weights only, so it is folded into a constant.
         sk = self.m.skill
@@ -310,7 +312,7 @@ class Exporter:
                 break  # the last layer's context rows feed nothing the action rows read
             x = g.op("Add", [h, self.linear(g, self.mha(g, self.linear(g, yn, pre + ".attn.q"),
                                                         k, v, mask), pre + ".attn.o")])
-            h = self.token_moe(g, x, l, Tc) if cfg.has_moe else self.dense_ffn(g, x, l)
+            h = self.token_moe(g, x, l) if cfg.has_moe else self.dense_ffn(g, x, l)
         out = {"context_kv": (g.op("Reshape", [g.op("Concat", kv, axis=0),
                                                g.ints("s.kv", [cfg.n_layers, 2, Tc, D])]),
                               FLOAT, [cfg.n_layers, 2, Tc, D]),
@@ -328,13 +330,13 @@ class Exporter:
 
     def denoiser(self, g, x_t, t, kv, c, experts=None, gates=None):
         """§5-§9 for the action rows at one timestep t ([1] int64): -> dict like context()."""
-        cfg, D, H, A = self.cfg, self.cfg.d_model, self.cfg.horizon, self.cfg.action_dim
+        cfg, H, A = self.cfg, self.cfg.horizon, self.cfg.action_dim
         Tc = cfg.context_tokens
         sinus = diffusion.sinusoid_table(cfg).numpy()
         tau = self.mlp(g, g.op("Gather", [g.const("time.sinusoids", sinus), t], axis=0), "time")
         xs = g.op("Reshape", [x_t, g.ints("s.chunk_rows", [H, A])])
-        h = g.op("Add", [g.op("Add", [self.linear(g, xs, "act.in"), g.const("act.pos", self.w("act.pos"))]),
-                         tau])
+        pos = g.const("act.pos", self.w("act.pos"))
+        h = g.op("Add", [g.op("Add", [self.linear(g, xs, "act.in"), pos]), tau])
         mask = self.mask_const(g, "mask.actions", slice(Tc, cfg.total_tokens),
                                slice(0, cfg.total_tokens))
         step_experts = []
@@ -366,9 +368,11 @@ class Exporter:
         ab = diffusion.alphas_cumprod(cfg)
         ratio = cfg.train_steps // cfg.infer_steps
         prev = np.array([ab[s - ratio] if s >= ratio else 1.0 for s in range(cfg.train_steps)])
-        co = lambda name, v: g.op("Gather", [g.const(name, v.astype(np.float32)), t], axis=0)  # noqa: E731
+        def co(name, v):
+            return g.op("Gather", [g.const(name, v.astype(np.float32)), t], axis=0)
         sa, sb = co("ddim.sqrt_ab", np.sqrt(ab)), co("ddim.sqrt_1m_ab", np.sqrt(1.0 - ab))
-        pa, pb = co("ddim.sqrt_ab_prev", np.sqrt(prev)), co("ddim.sqrt_1m_ab_prev", np.sqrt(1.0 - prev))
+        pa = co("ddim.sqrt_ab_prev", np.sqrt(prev))
+        pb = co("ddim.sqrt_1m_ab_prev", np.sqrt(1.0 - prev))
         x0 = g.op("Clip", [g.op("Div", [g.op("Sub", [xs, g.op("Mul", [eps, sb])]), sa]),
                            g.const("c.minus_one", -1.0), g.const("c.one", 1.0)])
         x_prev = g.op("Add", [g.op("Mul", [x0, pa]), g.op("Mul", [eps, pb])])
@@ -382,7 +386,8 @@ class Exporter:
 
     def denormalize(self):
         """Per action dimension out = x * scale + offset (§1; a constant dimension: scale 0)."""
-        lo, hi = self.w("norm.action_min").astype(np.float64), self.w("norm.action_max").astype(np.float64)
+        lo = self.w("norm.action_min").astype(np.float64)
+        hi = self.w("norm.action_max").astype(np.float64)
         rng = hi - lo
         const = rng < KMIN_ACTION_RANGE
         scale = np.where(const, 0.0, 0.5 * rng)
@@ -521,7 +526,8 @@ def save(models, sidecar, out_dir):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--params", required=True, help="checkpoint (.safetensors) smodp convert accepts")
+    ap.add_argument("--params", required=True,
+                    help="checkpoint (.safetensors), as smodp convert accepts it")
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--opset", type=int, default=17, help=f"{MIN_OPSET}..{MAX_OPSET}")
     ap.add_argument("--unroll", action="store_true", help="also chunk.onnx, the DDIM loop unrolled")

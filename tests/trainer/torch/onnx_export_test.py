@@ -5,11 +5,12 @@ and run by the numpy evaluator (smodp_torch/onnx_eval.py) on a fixed observation
 gives the chunk of `smodp act --fp32` with the same experts and gates.
 
 Tolerance: max |a_onnx - a_runtime| <= 2e-5 on the de-normalised actions (observed up to
-3.1e-6: both sides are float32 with different summation orders; the DDIM clip and the ten
+3.6e-6: both sides are float32 with different summation orders; the DDIM clip and the ten
 steps do not amplify it), gates within 1e-6, experts equal. Also checked: the unrolled
 chunk graph equals the two-graph loop, the sidecar's names and shapes are the graphs', a
-causal / noise-routed variant (per-step experts, the masked attention), refusal of an
-unknown operator, and clear errors for a missing or corrupt checkpoint.
+causal / noise-routed variant (per-step experts, the masked attention), an expert that no
+row chooses, opset 13 (LayerNorm spelled out), refusal of an unknown operator, and clear
+errors for a missing or corrupt checkpoint.
 
   onnx_export_test.py --smodp path/to/smodp
 Exits 77 (skipped) without the smodp binary or the onnx package.
@@ -27,7 +28,7 @@ import common  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from smodp_torch import checkpoint, diffusion, onnx_eval  # noqa: E402
+from smodp_torch import checkpoint, diffusion, onnx_eval, safetensors  # noqa: E402
 
 SMODP = common.arg("--smodp")
 EXPORT_PY = os.path.join(common.TORCH_DIR, "export_onnx.py")
@@ -101,11 +102,19 @@ class AgainstRuntime(unittest.TestCase):
               f"(tolerance {ACTION_TOL:.0e})")
         cls.tmp.cleanup()
 
-    def prepare(self, tag, cfg_src, seed, unroll=False):
+    def prepare(self, tag, cfg_src, seed, unroll=False, starve=None):
         tmp = self.tmp.name
         ck = os.path.join(tmp, f"{tag}.safetensors")
         common.smodp_init(SMODP, cfg_src, ck, seed)
         common.perturb_checkpoint(ck, seed)
+        if starve is not None:
+            # A router bias no logit overcomes: expert `starve` gets no row at all, the
+            # dispatch's empty case (a Gemm over zero rows, an empty ScatterND).
+            tensors, meta = safetensors.read(ck)
+            for name, t in tensors.items():
+                if name.endswith(".router.fc2.bias"):
+                    t[starve] = -1e3
+            safetensors.write(ck, list(tensors.items()), meta)
         model_path = os.path.join(tmp, f"{tag}.smodp")
         subprocess.run([SMODP, "convert", ck, "-o", model_path, "--quantize", "none"],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -163,6 +172,13 @@ class AgainstRuntime(unittest.TestCase):
                                   os.path.join(self.tmp.name, "causal_noise.json"))
         cfg, model_path, out = self.prepare("causal_noise", src, 4)
         self.check_chunk(cfg, model_path, out, 6, 99)
+
+    def test_an_expert_no_row_chooses(self):
+        cfg, model_path, out = self.prepare("starved", "tiny", 5, starve=3)
+        self.check_chunk(cfg, model_path, out, 7, 8)
+        ctx = onnx_eval.Model(os.path.join(out, "context.onnx")).run(
+            dict(zip(("images", "proprio", "goal"), (v[None] for v in observation(cfg, 7)))))
+        self.assertNotIn(3, ctx["experts"].reshape(-1).tolist())
 
     def test_older_opset_decomposes_layer_norm(self):
         cfg, model_path, out = self.prepare("tiny13", "tiny", 8)

@@ -143,7 +143,10 @@ def op_reduce_mean(node, a, x):
 def op_reduce_sum(node, a, x, axes=None):
     _only(node, a, ("keepdims", "noop_with_empty_axes"))
     _need(node, a.get("noop_with_empty_axes", 0) == 0, "noop_with_empty_axes=1")
-    ax = tuple(range(x.ndim)) if axes is None or axes.size == 0 else tuple(_axes_input(node, x, axes))
+    if axes is None or axes.size == 0:
+        ax = tuple(range(x.ndim))
+    else:
+        ax = tuple(_axes_input(node, x, axes))
     return [x.sum(axis=ax, keepdims=bool(a.get("keepdims", 1))).astype(x.dtype)]
 
 
