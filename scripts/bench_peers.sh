@@ -6,8 +6,9 @@
 #   - this runtime, `smodp bench`, one thread: int8 experts (--quantize experts), every
 #     linear int8 (--quantize all), float32 (--quantize none, --fp32);
 #   - ONNX Runtime (Node.js, optional) on the graphs of trainer/torch/export_onnx.py, the
-#     sampler loop of tests/bench/ort_bench.mjs, one and two threads (and the unrolled chunk
-#     graph, one thread, for models under 200 MB);
+#     sampler loop of tests/bench/ort_bench.mjs, one and two threads (two: with ONNX
+#     Runtime's default spinning workers and with workers that sleep, which a shared machine
+#     favours), and the unrolled chunk graph, one thread, for models under 200 MB;
 #   - PyTorch on the CPU, float32 and dynamic int8 Linear layers (trainer/torch/bench_torch.py),
 #     one thread.
 #
@@ -114,7 +115,7 @@ print(json.dumps({"max_abs_diff_ort_vs_runtime_fp32": float(np.abs(a-b).max())})
 
   engines=(rt_experts rt_all rt_fp32 torch)
   if [ "$ORT" = 1 ]; then
-    engines+=(ort1 ort2)
+    engines+=(ort1 ort2 ort2_nospin)
     [ -f "$W/onnx/chunk.onnx" ] && engines+=(ort_unrolled)
   fi
   for r in $(seq 1 "$ROUNDS"); do
@@ -139,6 +140,9 @@ print(json.dumps({"max_abs_diff_ort_vs_runtime_fp32": float(np.abs(a-b).max())})
         ort1|ort2) th=${e#ort}
           record "$cfg" "ONNX Runtime float32" "$th" "$r" "$(SMODP_ORT_DIR=$PEERS_DIR node \
             tests/bench/ort_bench.mjs --dir "$W/onnx" --obs "$W/obs.json" --threads "$th" --chunks "$n")" ;;
+        ort2_nospin)
+          record "$cfg" "ONNX Runtime float32, workers sleep" 2 "$r" "$(SMODP_ORT_DIR=$PEERS_DIR node \
+            tests/bench/ort_bench.mjs --dir "$W/onnx" --obs "$W/obs.json" --threads 2 --chunks "$n" --no-spin)" ;;
         ort_unrolled)
           record "$cfg" "ONNX Runtime float32, unrolled graph" 1 "$r" "$(SMODP_ORT_DIR=$PEERS_DIR node \
             tests/bench/ort_bench.mjs --dir "$W/onnx" --obs "$W/obs.json" --threads 1 --chunks "$n" --unrolled)" ;;

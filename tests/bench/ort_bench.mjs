@@ -3,7 +3,7 @@
 // graph once, then the denoiser once per DDIM timestep. Prints one JSON line.
 //
 //   SMODP_ORT_DIR=~/.cache/smodp-peers node ort_bench.mjs --dir EXPORT --obs obs.json
-//       [--threads 1] [--chunks 20] [--warmup 2] [--unrolled]
+//       [--threads 1] [--chunks 20] [--warmup 2] [--unrolled] [--no-spin]
 //
 // SMODP_ORT_DIR is the folder `npm install onnxruntime-node` was run in; the package is
 // looked up there so that nothing is installed into the source tree.
@@ -12,10 +12,11 @@ import path from 'node:path';
 import {createRequire} from 'node:module';
 
 function args(argv) {
-  const a = {threads: 1, chunks: 20, warmup: 2, unrolled: false};
+  const a = {threads: 1, chunks: 20, warmup: 2, unrolled: false, spin: true};
   for (let i = 0; i < argv.length; ++i) {
     const k = argv[i];
     if (k === '--unrolled') a.unrolled = true;
+    else if (k === '--no-spin') a.spin = false;
     else if (k.startsWith('--') && i + 1 < argv.length) a[k.slice(2)] = argv[++i];
     else throw new Error(`unknown argument ${k}`);
   }
@@ -54,6 +55,9 @@ async function main() {
   const noise = new ort.Tensor('float32', Float32Array.from(obs.noise), [1, H, A]);
   const opts = {intraOpNumThreads: a.threads, interOpNumThreads: 1, executionMode: 'sequential',
                 graphOptimizationLevel: 'all'};
+  // Worker threads that spin between operators take a core from whatever else runs; on a
+  // shared machine --no-spin makes them sleep instead.
+  if (!a.spin) opts.extra = {session: {intra_op: {allow_spinning: '0'}}};
   let chunk;
   if (a.unrolled) {
     const sess = await ort.InferenceSession.create(path.join(a.dir, 'chunk.onnx'), opts);
@@ -88,7 +92,8 @@ async function main() {
   const r3 = (v) => Math.round(v * 1000) / 1000;
   console.log(JSON.stringify({
     engine: 'onnxruntime-node', version: ort.env.versions?.common ?? null, config: cfg.name,
-    graphs: a.unrolled ? 'chunk' : 'context+denoiser', threads: a.threads, chunks: a.chunks,
+    graphs: a.unrolled ? 'chunk' : 'context+denoiser', threads: a.threads, spin: a.spin,
+    chunks: a.chunks,
     median_ms: r3(percentile(ms, 0.5)), p99_ms: r3(percentile(ms, 0.99)), min_ms: r3(ms[0]),
     actions: Array.from(actions, (v) => Math.round(v * 1e6) / 1e6),
   }));
