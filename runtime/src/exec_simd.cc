@@ -162,6 +162,7 @@ void conv_part(void* ctx, int part, int parts) {
       return;
 #if defined(__x86_64__)
     case KernelPath::kAvx2:
+    case KernelPath::kAvxVnni:
       avx2::conv(a);
       break;
     case KernelPath::kAvx512Vnni:
@@ -197,6 +198,7 @@ void group_norm(KernelPath path, float* x, int channels, long plane, int groups,
   switch (path) {
 #if defined(__x86_64__)
     case KernelPath::kAvx2:
+    case KernelPath::kAvxVnni:
       return avx2::group_norm(x, channels, plane, groups, gamma, beta, relu);
     case KernelPath::kAvx512Vnni:
       return avx512::group_norm(x, channels, plane, groups, gamma, beta, relu);
@@ -210,6 +212,7 @@ void add_relu(KernelPath path, float* y, const float* t, long n) {
   switch (path) {
 #if defined(__x86_64__)
     case KernelPath::kAvx2:
+    case KernelPath::kAvxVnni:
       return avx2::add_relu(y, t, n);
     case KernelPath::kAvx512Vnni:
       return avx512::add_relu(y, t, n);

@@ -109,6 +109,30 @@ double measure_i8_mac_rate(KernelPath path) {
   return best;
 }
 
+double measure_i8_peak_rate(KernelPath path) {
+  path = resolve_kernel_path(path);
+  const int macs = kernels::i8_peak_macs_per_iteration(path);
+  if (macs == 0) return measure_i8_mac_rate(path);
+  // 4096 iterations are 50k-100k instructions: long enough that the clock read is noise, short
+  // enough that a trial can stop near 0.04 s.
+  const long batch = 4096;
+  kernels::i8_peak_loop(path, batch);
+  double best = 0.0;
+  for (int trial = 0; trial < 5; ++trial) {
+    long iters = 0;
+    const double t0 = Clock::now();
+    double dt = 0;
+    do {
+      kernels::i8_peak_loop(path, batch);
+      iters += batch;
+      dt = seconds_since(t0);
+    } while (dt < 0.04);
+    const double rate = double(macs) * double(iters) / dt;
+    if (rate > best) best = rate;
+  }
+  return best;
+}
+
 ProcessMemory process_memory(int pid) {
   ProcessMemory m;
   char path[64];

@@ -136,8 +136,14 @@ void bm_i8_mac_rate(benchmark::State& state, KernelPath path) {
   state.counters["GMAC/s"] = rate * 1e-9;
 }
 
-const KernelPath kI8Paths[] = {KernelPath::kScalar, KernelPath::kAvx2, KernelPath::kAvx512Vnni,
-                               KernelPath::kNeonDot};
+void bm_i8_peak_rate(benchmark::State& state, KernelPath path) {
+  double rate = 0;
+  for (auto _ : state) rate = measure_i8_peak_rate(path);
+  state.counters["GMAC/s"] = rate * 1e-9;
+}
+
+const KernelPath kI8Paths[] = {KernelPath::kScalar, KernelPath::kAvx2, KernelPath::kAvxVnni,
+                               KernelPath::kAvx512Vnni, KernelPath::kNeonDot};
 
 int register_all() {
   benchmark::RegisterBenchmark("floor/read_bandwidth_256MiB", bm_read_bandwidth)
@@ -149,6 +155,11 @@ int register_all() {
                                  bm_i8_mac_rate, p)
         ->Iterations(1)
         ->Unit(benchmark::kMillisecond);
+    if (p != KernelPath::kScalar)
+      benchmark::RegisterBenchmark((std::string("floor/i8_peak_rate/") + to_string(p)).c_str(),
+                                   bm_i8_peak_rate, p)
+          ->Iterations(1)
+          ->Unit(benchmark::kMillisecond);
   }
   for (const Shape& s : kShapes)
     for (bool cold : {false, true}) {

@@ -24,7 +24,8 @@ std::vector<float> values(uint64_t seed, size_t n, float scale = 1.0f) {
 
 std::vector<KernelPath> simd_paths() {
   std::vector<KernelPath> out;
-  for (KernelPath p : {KernelPath::kAvx2, KernelPath::kAvx512Vnni, KernelPath::kNeonDot})
+  for (KernelPath p :
+       {KernelPath::kAvx2, KernelPath::kAvxVnni, KernelPath::kAvx512Vnni, KernelPath::kNeonDot})
     if (kernel_path_supported(p)) out.push_back(p);
   return out;
 }

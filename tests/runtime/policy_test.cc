@@ -253,8 +253,8 @@ TEST(Policy, EveryKernelPathGivesTheSameChunk) {
     ASSERT_TRUE(ref.status.ok());
     TestObservation obs(c);
     const auto want = ref.chunk(obs.view(c), Goal::task(0), 5);
-    for (KernelPath p :
-         {KernelPath::kAuto, KernelPath::kAvx2, KernelPath::kAvx512Vnni, KernelPath::kNeonDot}) {
+    for (KernelPath p : {KernelPath::kAuto, KernelPath::kAvx2, KernelPath::kAvxVnni,
+                         KernelPath::kAvx512Vnni, KernelPath::kNeonDot}) {
       if (!kernel_path_supported(p)) continue;
       o.kernel = p;
       Runner run(c, q, o);

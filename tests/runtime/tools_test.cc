@@ -23,9 +23,19 @@ TEST(Floor, ReadBandwidthIsPositiveForABufferAndZeroForNone) {
 
 TEST(Floor, MacRateIsPositiveOnEverySupportedPath) {
   for (KernelPath p : {KernelPath::kAuto, KernelPath::kScalar, KernelPath::kAvx2,
-                       KernelPath::kAvx512Vnni, KernelPath::kNeonDot}) {
+                       KernelPath::kAvxVnni, KernelPath::kAvx512Vnni, KernelPath::kNeonDot}) {
     if (!kernel_path_supported(p)) continue;
     const double rate = measure_i8_mac_rate(p);
+    EXPECT_GT(rate, 0.0) << to_string(p);
+    EXPECT_TRUE(std::isfinite(rate)) << to_string(p);
+  }
+}
+
+TEST(Floor, PeakRateIsPositiveOnEverySupportedPath) {
+  for (KernelPath p : {KernelPath::kAuto, KernelPath::kScalar, KernelPath::kAvx2,
+                       KernelPath::kAvxVnni, KernelPath::kAvx512Vnni, KernelPath::kNeonDot}) {
+    if (!kernel_path_supported(p)) continue;
+    const double rate = measure_i8_peak_rate(p);
     EXPECT_GT(rate, 0.0) << to_string(p);
     EXPECT_TRUE(std::isfinite(rate)) << to_string(p);
   }

@@ -96,7 +96,7 @@ int run_act(int argc, char** argv) {
   app.add_option("--seed", seed, "seed of the chunk's initial noise")->required();
   app.add_flag("--fp32", fp32, "float32 verification path (needs a --quantize none model)");
   app.add_flag("--dense", dense, "run every expert on every token with masked gates");
-  app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, vnni, neon")
+  app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, avxvnni, vnni, neon")
       ->capture_default_str();
   app.add_option("--trace", trace_path, "write the chunk's trace (noise, skill, routing, steps)");
   CLI11_PARSE(app, argc, argv);

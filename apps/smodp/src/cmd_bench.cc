@@ -21,8 +21,9 @@ namespace smodp::cli {
 int run_bench(int argc, char** argv) {
   CLI::App app{
       "Benchmark act() on a .smodp model: per-chunk median and p99 latency, and the "
-      "machine's floor for the same chunk (weight bytes / read bandwidth, MACs / int8 "
-      "MAC rate) measured in the same run.",
+      "machine's floor for the same chunk (weight bytes / read bandwidth, MACs / the int8 "
+      "instruction peak of the kernel path) measured in the same run. The kernel's own "
+      "in-cache rate is reported beside the peak. The floor is one core's.",
       "smodp bench"};
   std::string model, kernel = "auto";
   int threads = 1, chunks = 20;
@@ -30,7 +31,7 @@ int run_bench(int argc, char** argv) {
   app.add_option("--model,-m", model, "model file (.smodp)")->required();
   app.add_option("--threads", threads, "threads act() computes on, the calling thread included")
       ->capture_default_str();
-  app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, vnni, neon")
+  app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, avxvnni, vnni, neon")
       ->capture_default_str();
   app.add_flag("--dense", dense, "run every expert on every token with masked gates");
   app.add_flag("--fp32", fp32, "float32 path (needs a --quantize none model)");
@@ -110,27 +111,30 @@ int run_bench(int argc, char** argv) {
     const double p99 = runtime::percentile(ms, 0.99);
 
     // The floor, measured now on this machine: DRAM read bandwidth over a buffer far beyond
-    // the last-level cache, and the int8 MAC rate of the kernel path in use.
+    // the last-level cache, and the instruction peak of the path's int8 multiply sequence
+    // (not the kernel's own rate, which would make a slower kernel's floor more lenient).
     const size_t bw_bytes = size_t{256} << 20;
     std::vector<uint8_t> buf(bw_bytes, 1);
     const double gbps = runtime::measure_read_bandwidth(buf.data(), buf.size());
-    const double mac_rate = runtime::measure_i8_mac_rate(policy.kernel_path());
+    const double peak_rate = runtime::measure_i8_peak_rate(policy.kernel_path());
+    const double kernel_rate = runtime::measure_i8_mac_rate(policy.kernel_path());
     const runtime::ChunkCost cost = runtime::chunk_cost(view, dense);
     const double bw_ms = static_cast<double>(cost.weight_bytes) / (gbps * 1e9) * 1e3;
-    const double mac_ms = static_cast<double>(cost.macs) / mac_rate * 1e3;
+    const double mac_ms = static_cast<double>(cost.macs) / peak_rate * 1e3;
     const double floor_ms = std::max(bw_ms, mac_ms);
     if (json) {
       std::printf(
           "{\"model\": \"%s\", \"kernel\": \"%s\", \"dense\": %s, \"fp32\": %s, \"chunks\": %d, "
           "\"median_ms\": %.4f, \"p99_ms\": %.4f, \"weight_bytes\": %llu, \"macs\": %llu, "
-          "\"read_gbps\": %.3f, \"i8_gmacs\": %.3f, \"floor_ms\": %.4f, "
+          "\"read_gbps\": %.3f, \"i8_peak_gmacs\": %.3f, \"i8_kernel_gmacs\": %.3f, "
+          "\"memory_floor_ms\": %.4f, \"compute_floor_ms\": %.4f, \"floor_ms\": %.4f, "
           "\"ratio_to_floor\": %.3f, \"threads\": %d, \"file_bytes\": %zu, "
           "\"arena_bytes\": %llu, \"rss_growth_bytes\": %llu, \"rss_bound_bytes\": %llu}\n",
           c.name, runtime::to_string(policy.kernel_path()), dense ? "true" : "false",
           fp32 ? "true" : "false", chunks, median, p99,
           static_cast<unsigned long long>(cost.weight_bytes),
-          static_cast<unsigned long long>(cost.macs), gbps, mac_rate / 1e9, floor_ms,
-          median / floor_ms, policy.threads(), size,
+          static_cast<unsigned long long>(cost.macs), gbps, peak_rate / 1e9, kernel_rate / 1e9,
+          bw_ms, mac_ms, floor_ms, median / floor_ms, policy.threads(), size,
           static_cast<unsigned long long>(view.arena_bytes()),
           static_cast<unsigned long long>(rss_growth), static_cast<unsigned long long>(rss_bound));
     } else {
@@ -140,7 +144,8 @@ int run_bench(int argc, char** argv) {
       std::printf("  latency   median %.3f ms   p99 %.3f ms\n", median, p99);
       std::printf("  chunk     %.1f MB of weights read, %.3f GMAC\n", cost.weight_bytes / 1e6,
                   cost.macs / 1e9);
-      std::printf("  machine   read %.2f GB/s, int8 %.2f GMAC/s\n", gbps, mac_rate / 1e9);
+      std::printf("  machine   read %.2f GB/s, int8 peak %.2f GMAC/s (kernel in cache %.2f)\n",
+                  gbps, peak_rate / 1e9, kernel_rate / 1e9);
       std::printf("  floor     %.3f ms (memory %.3f ms, compute %.3f ms); median / floor %.2f\n",
                   floor_ms, bw_ms, mac_ms, median / floor_ms);
       std::printf("  memory    peak RSS growth %.2f MiB; file + arena + 4 MiB = %.2f MiB\n",

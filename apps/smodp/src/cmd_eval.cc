@@ -37,7 +37,8 @@ int run_eval(int argc, char** argv) {
   app.add_option("--workers", o.workers, "parallel episode processes (0: one per core)")
       ->capture_default_str();
   app.add_flag("--fp32", o.fp32, "require a float32 (--quantize none) model");
-  app.add_option("--kernel", o.kernel, "auto, scalar, avx2, vnni or neon")->capture_default_str();
+  app.add_option("--kernel", o.kernel, "auto, scalar, avx2, avxvnni, vnni or neon")
+      ->capture_default_str();
   app.add_option("--seed", o.seed, "seed of the chunks' initial noise")->capture_default_str();
   app.add_option("--n-exec", o.n_exec, "actions executed per chunk (0: the model's)");
   app.add_option("--json", json_out, "write the results as JSON (success_rate first)");

@@ -72,7 +72,7 @@ int run_node(int argc, char** argv) {
   app.add_option("--domain,-d", domain, "DDS domain id (overrides the config)");
   app.add_option("--task", task, "task to pursue before any task message arrives");
   app.add_option("--seed", seed, "chunk seed base for tasks given without a seed");
-  app.add_option("--kernel", kernel, "auto, scalar, avx2, vnni or neon");
+  app.add_option("--kernel", kernel, "auto, scalar, avx2, avxvnni, vnni or neon");
   app.add_option("--added-delay-ms", added_delay_ms,
                  "sleep this long after each inference (emulates slower compute; overrides the "
                  "config's added_delay_ms)");

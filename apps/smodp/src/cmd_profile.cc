@@ -39,7 +39,7 @@ int run_profile(int argc, char** argv) {
       ->check(CLI::Range(0, 1000000));
   app.add_option("--threads", threads, "threads act() computes on (per-op times are wall time)")
       ->capture_default_str();
-  app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, vnni, neon")
+  app.add_option("--kernel", kernel, "kernel path: auto, scalar, avx2, avxvnni, vnni, neon")
       ->capture_default_str();
   app.add_flag("--dense", dense, "run every expert on every token with masked gates");
   app.add_option("--seed", seed, "seed of the --sim chunks")->capture_default_str();

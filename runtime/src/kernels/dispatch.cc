@@ -26,14 +26,16 @@ const char* to_string(KernelPath p) {
       return "vnni";
     case KernelPath::kNeonDot:
       return "neon";
+    case KernelPath::kAvxVnni:
+      return "avxvnni";
   }
   return "unknown";
 }
 
 bool parse_kernel_path(const char* name, KernelPath* out) {
   if (!name || !out) return false;
-  const KernelPath all[] = {KernelPath::kAuto, KernelPath::kScalar, KernelPath::kAvx2,
-                            KernelPath::kAvx512Vnni, KernelPath::kNeonDot};
+  const KernelPath all[] = {KernelPath::kAuto,       KernelPath::kScalar,  KernelPath::kAvx2,
+                            KernelPath::kAvx512Vnni, KernelPath::kNeonDot, KernelPath::kAvxVnni};
   for (KernelPath p : all) {
     if (std::strcmp(name, to_string(p)) == 0) {
       *out = p;
@@ -62,6 +64,12 @@ bool kernel_path_supported(KernelPath p) {
 #else
       return false;
 #endif
+    case KernelPath::kAvxVnni:
+#if defined(__x86_64__)
+      return __builtin_cpu_supports("avxvnni") && __builtin_cpu_supports("avx2");
+#else
+      return false;
+#endif
     case KernelPath::kNeonDot:
 #if defined(__aarch64__) && defined(__linux__)
       return (getauxval(AT_HWCAP) & HWCAP_ASIMDDP) != 0;
@@ -73,7 +81,8 @@ bool kernel_path_supported(KernelPath p) {
 }
 
 KernelPath best_kernel_path() {
-  const KernelPath order[] = {KernelPath::kAvx512Vnni, KernelPath::kAvx2, KernelPath::kNeonDot};
+  const KernelPath order[] = {KernelPath::kAvx512Vnni, KernelPath::kAvxVnni, KernelPath::kAvx2,
+                              KernelPath::kNeonDot};
   for (KernelPath p : order)
     if (kernel_path_supported(p)) return p;
   return KernelPath::kScalar;
@@ -104,6 +113,9 @@ void linear_i8(KernelPath path, const int8_t* qa, const float* sa, int rows, int
     case KernelPath::kAvx512Vnni:
       return linear_i8_avx512vnni(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y,
                                   y_stride, accumulate);
+    case KernelPath::kAvxVnni:
+      return linear_i8_avxvnni(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y, y_stride,
+                               accumulate);
 #endif
 #if defined(__aarch64__)
     case KernelPath::kNeonDot:
@@ -122,6 +134,7 @@ void linear_f32(KernelPath path, const float* x, int rows, int x_stride, const f
   switch (path) {
 #if defined(__x86_64__)
     case KernelPath::kAvx2:
+    case KernelPath::kAvxVnni:  // VNNI has no float instructions
       return linear_f32_avx2(x, rows, x_stride, w, in, out, bias, y, y_stride, accumulate);
     case KernelPath::kAvx512Vnni:
       return linear_f32_avx512(x, rows, x_stride, w, in, out, bias, y, y_stride, accumulate);

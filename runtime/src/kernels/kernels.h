@@ -85,6 +85,9 @@ void linear_i8_avx2(const int8_t* qa, const float* sa, int rows, int qa_stride, 
 void linear_i8_avx512vnni(const int8_t* qa, const float* sa, int rows, int qa_stride,
                           const int8_t* w, const float* sw, int w_stride, int in, int out,
                           const float* bias, float* y, int y_stride, bool accumulate);
+void linear_i8_avxvnni(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
+                       const float* sw, int w_stride, int in, int out, const float* bias, float* y,
+                       int y_stride, bool accumulate);
 void linear_f32_avx2(const float* x, int rows, int x_stride, const float* w, int in, int out,
                      const float* bias, float* y, int y_stride, bool accumulate);
 void linear_f32_avx512(const float* x, int rows, int x_stride, const float* w, int in, int out,
@@ -97,5 +100,11 @@ void linear_i8_neondot(const int8_t* qa, const float* sa, int rows, int qa_strid
 void linear_f32_neon(const float* x, int rows, int x_stride, const float* w, int in, int out,
                      const float* bias, float* y, int y_stride, bool accumulate);
 #endif
+
+// The instruction peak of a path's int8 multiply sequence (kernels/peak.cc): the byte products
+// one iteration of i8_peak_loop performs (0 for paths without one: scalar, auto), and the
+// loop itself, register-only, `iters` iterations.
+int i8_peak_macs_per_iteration(KernelPath path);
+void i8_peak_loop(KernelPath path, long iters);
 
 }  // namespace smodp::runtime::kernels

@@ -25,6 +25,8 @@ namespace {
 constexpr int kRowBlock = 2;  // float32 blocks: token rows x weight rows
 constexpr int kOutBlock = 4;
 constexpr int kRowTileI8 = 4;  // int8 tiles: up to 4 token rows x one block of 16 channels
+// The weight stream is prefetched this far ahead, as in linear_avx512.cc.
+constexpr int kPrefetchBytes = 4096;
 
 // 4 activation bytes read as one int32 (the broadcast operand); may alias the int8 rows.
 typedef int32_t __attribute__((may_alias, aligned(1))) word_alias;
@@ -45,22 +47,33 @@ struct ArgsI8 {
 
 // Channel block b (outputs 16b .. 16b + n - 1, n <= 16) x token rows [r0, r0 + RB). OB is the
 // number of 8-channel halves computed: 1 when the block's outputs all lie in its first half.
+// Every loop over registers is unrolled (`#pragma GCC unroll`) and the epilogue is in the same
+// function: otherwise GCC keeps the accumulators on the stack through the dot-product loop.
 template <int RB, int OB>
 SMODP_AVX2 void tile_i8(const ArgsI8& a, int r0, int b, int n) {
   const __m256i ones = _mm256_set1_epi16(1);
   __m256i acc[RB][OB];
+#pragma GCC unroll 8
   for (int r = 0; r < RB; ++r)
+#pragma GCC unroll 2
     for (int j = 0; j < OB; ++j) acc[r][j] = _mm256_setzero_si256();
   const int8_t* ar = a.qa + static_cast<long>(r0) * a.qa_stride;
   const int8_t* wb = a.w + static_cast<long>(b) * 16 * a.w_stride;
-  for (int g = 0; g < a.k / 4; ++g) {
+  const int groups = a.k / 4;
+  for (int g = 0; g < groups; ++g) {
+    const int8_t* wg = wb + 64L * g;
     __m256i wv[OB];
+#pragma GCC unroll 2
     for (int j = 0; j < OB; ++j)
-      wv[j] = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(wb + 64L * g + 32 * j));
+      wv[j] = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(wg + 32 * j));
+    // One line per group: the block's weights are one stream, fetched ahead into L2.
+    _mm_prefetch(reinterpret_cast<const char*>(wg + kPrefetchBytes), _MM_HINT_T1);
+#pragma GCC unroll 8
     for (int r = 0; r < RB; ++r) {
       const __m256i av = _mm256_set1_epi32(
           *reinterpret_cast<const word_alias*>(ar + static_cast<long>(r) * a.qa_stride + 4 * g));
       const __m256i abs_a = _mm256_sign_epi8(av, av);
+#pragma GCC unroll 2
       for (int j = 0; j < OB; ++j) {
         const __m256i p16 = _mm256_maddubs_epi16(abs_a, _mm256_sign_epi8(wv[j], av));
         acc[r][j] = _mm256_add_epi32(acc[r][j], _mm256_madd_epi16(p16, ones));
@@ -69,9 +82,11 @@ SMODP_AVX2 void tile_i8(const ArgsI8& a, int r0, int b, int n) {
   }
   // The epilogue: store_i8_result's operations in its order, 8 outputs at a time for whole
   // halves, one at a time (the same function) for a partial one.
+#pragma GCC unroll 2
   for (int j = 0; j < OB; ++j) {
     const int o = b * 16 + 8 * j;
     const int valid = n - 8 * j < 8 ? n - 8 * j : 8;
+#pragma GCC unroll 8
     for (int r = 0; r < RB; ++r) {
       float* yr = a.y + static_cast<long>(r0 + r) * a.y_stride + o;
       if (valid == 8) {
@@ -145,13 +160,19 @@ void linear_i8_avx2(const int8_t* qa, const float* sa, int rows, int qa_stride, 
                                                    {tile_i8<4, 1>, tile_i8<4, 2>}};
   const ArgsI8 a{qa,   sa, qa_stride, w,         sw, w_stride, (in + 63) & ~63,
                  bias, y,  y_stride,  accumulate};
+  // Rows split into nearly equal tiles (10 -> 4 3 3, not 4 4 2): per group, a tile's cost is
+  // its rows' broadcasts and products plus the weight loads, so no tile should be nearly empty.
+  const int tiles = (rows + kRowTileI8 - 1) / kRowTileI8;
+  const int base = rows / tiles, extra = rows % tiles;
   // Blocks outside: each block's weights are read from memory once for all token rows.
   for (int b = 0; b * 16 < out; ++b) {
     const int n = out - b * 16 < 16 ? out - b * 16 : 16;
     const int halves = n > 8 ? 2 : 1;
-    for (int r0 = 0; r0 < rows; r0 += kRowTileI8) {
-      const int rb = rows - r0 < kRowTileI8 ? rows - r0 : kRowTileI8;
+    int r0 = 0;
+    for (int t = 0; t < tiles; ++t) {
+      const int rb = base + (t < extra ? 1 : 0);
       kTiles[rb - 1][halves - 1](a, r0, b, n);
+      r0 += rb;
     }
   }
 }

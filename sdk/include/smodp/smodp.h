@@ -46,7 +46,7 @@ typedef struct smodp_policy smodp_policy; /* opaque */
 
 typedef struct smodp_options {
   size_t struct_size;   /* sizeof(smodp_options); set by smodp_options_init */
-  const char* kernel;   /* "auto" (NULL too), "scalar", "avx2", "vnni" or "neon" */
+  const char* kernel;   /* "auto" (NULL too), "scalar", "avx2", "avxvnni", "vnni", "neon" */
   int fp32;             /* nonzero: require a float32 model (the verification path) */
   int verify_checksums; /* nonzero (default): check every segment's CRC at load */
   int threads;          /* threads act() computes on, the calling thread included (default 1) */

@@ -99,7 +99,10 @@ TEST_F(ActBench, BenchJsonReportsLatencyFloorThreadsAndMemory) {
     EXPECT_GT(j["median_ms"].get<double>(), 0.0);
     EXPECT_GE(j["p99_ms"].get<double>(), j["median_ms"].get<double>());
     EXPECT_GT(j["read_gbps"].get<double>(), 0.0);
-    EXPECT_GT(j["i8_gmacs"].get<double>(), 0.0);
+    EXPECT_GT(j["i8_peak_gmacs"].get<double>(), 0.0);
+    EXPECT_GT(j["i8_kernel_gmacs"].get<double>(), 0.0);
+    EXPECT_GE(j["floor_ms"].get<double>(), j["memory_floor_ms"].get<double>());
+    EXPECT_GE(j["floor_ms"].get<double>(), j["compute_floor_ms"].get<double>());
     EXPECT_GT(j["floor_ms"].get<double>(), 0.0);
     // The JSON rounds each figure to a few decimals.
     const double ratio = j["median_ms"].get<double>() / j["floor_ms"].get<double>();

@@ -8,8 +8,8 @@
 namespace smodp::runtime {
 namespace {
 
-const KernelPath kAll[] = {KernelPath::kAuto, KernelPath::kScalar, KernelPath::kAvx2,
-                           KernelPath::kAvx512Vnni, KernelPath::kNeonDot};
+const KernelPath kAll[] = {KernelPath::kAuto,    KernelPath::kScalar,     KernelPath::kAvx2,
+                           KernelPath::kAvxVnni, KernelPath::kAvx512Vnni, KernelPath::kNeonDot};
 
 // Restores SMODP_KERNEL after a test that changes it.
 class EnvGuard {
@@ -60,8 +60,12 @@ TEST(KernelPath, SupportMatchesArchitecture) {
   if (kernel_path_supported(KernelPath::kAvx512Vnni)) {
     EXPECT_TRUE(kernel_path_supported(KernelPath::kAvx2));
   }
+  if (kernel_path_supported(KernelPath::kAvxVnni)) {
+    EXPECT_TRUE(kernel_path_supported(KernelPath::kAvx2));
+  }
 #elif defined(__aarch64__)
   EXPECT_FALSE(kernel_path_supported(KernelPath::kAvx2));
+  EXPECT_FALSE(kernel_path_supported(KernelPath::kAvxVnni));
   EXPECT_FALSE(kernel_path_supported(KernelPath::kAvx512Vnni));
 #endif
 }
@@ -72,6 +76,10 @@ TEST(KernelPath, BestIsSupportedAndNeverAuto) {
   EXPECT_TRUE(kernel_path_supported(b));
   // Nothing faster than the best is supported.
   if (b == KernelPath::kAvx2) {
+    EXPECT_FALSE(kernel_path_supported(KernelPath::kAvx512Vnni));
+    EXPECT_FALSE(kernel_path_supported(KernelPath::kAvxVnni));
+  }
+  if (b == KernelPath::kAvxVnni) {
     EXPECT_FALSE(kernel_path_supported(KernelPath::kAvx512Vnni));
   }
   if (b == KernelPath::kScalar) {
@@ -86,7 +94,8 @@ TEST(KernelPath, AutoFollowsEnvironment) {
   EXPECT_EQ(resolve_kernel_path(KernelPath::kAuto), best_kernel_path());
   setenv("SMODP_KERNEL", "scalar", 1);
   EXPECT_EQ(resolve_kernel_path(KernelPath::kAuto), KernelPath::kScalar);
-  for (KernelPath p : {KernelPath::kAvx2, KernelPath::kAvx512Vnni, KernelPath::kNeonDot}) {
+  for (KernelPath p :
+       {KernelPath::kAvx2, KernelPath::kAvxVnni, KernelPath::kAvx512Vnni, KernelPath::kNeonDot}) {
     setenv("SMODP_KERNEL", to_string(p), 1);
     EXPECT_EQ(resolve_kernel_path(KernelPath::kAuto),
               kernel_path_supported(p) ? p : best_kernel_path())

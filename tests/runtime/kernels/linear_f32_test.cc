@@ -114,7 +114,8 @@ TEST_P(LinearF32Path, BitIdenticalToScalar) {
 
 INSTANTIATE_TEST_SUITE_P(Paths, LinearF32Path,
                          ::testing::Values(KernelPath::kScalar, KernelPath::kAvx2,
-                                           KernelPath::kAvx512Vnni, KernelPath::kNeonDot),
+                                           KernelPath::kAvxVnni, KernelPath::kAvx512Vnni,
+                                           KernelPath::kNeonDot),
                          [](const auto& info) { return std::string(to_string(info.param)); });
 
 }  // namespace

@@ -15,8 +15,8 @@ inline int round_up(int v, int m) {
 }
 
 // Every SIMD path; a test instantiated over these skips the ones this CPU cannot run.
-inline const KernelPath kSimdPaths[] = {KernelPath::kAvx2, KernelPath::kAvx512Vnni,
-                                        KernelPath::kNeonDot};
+inline const KernelPath kSimdPaths[] = {KernelPath::kAvx2, KernelPath::kAvxVnni,
+                                        KernelPath::kAvx512Vnni, KernelPath::kNeonDot};
 
 struct I8Matrix {
   int rows = 0, cols = 0, stride = 0;

@@ -14,9 +14,10 @@ enum class KernelPath : uint8_t {
   kAvx2,        // x86-64 AVX2 (int8 via the sign trick, maddubs + madd)
   kAvx512Vnni,  // x86-64 AVX-512 F/BW/VNNI (vpdpbusd)
   kNeonDot,     // aarch64 Advanced SIMD with the dot-product extension (sdot)
+  kAvxVnni,     // x86-64 AVX2 with AVX-VNNI (vpdpbusd on 256-bit registers, no AVX-512)
 };
 
-// "auto", "scalar", "avx2", "vnni", "neon".
+// "auto", "scalar", "avx2", "vnni", "neon", "avxvnni".
 const char* to_string(KernelPath p);
 
 // Accepts the names to_string gives (case-sensitive); false and *out untouched otherwise.
@@ -26,7 +27,7 @@ bool parse_kernel_path(const char* name, KernelPath* out);
 // always supported.
 bool kernel_path_supported(KernelPath p);
 
-// The fastest supported path on this CPU: kAvx512Vnni > kAvx2 > kScalar on x86-64,
+// The fastest supported path on this CPU: kAvx512Vnni > kAvxVnni > kAvx2 > kScalar on x86-64,
 // kNeonDot > kScalar on aarch64.
 KernelPath best_kernel_path();
 

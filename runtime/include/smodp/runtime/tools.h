@@ -27,6 +27,14 @@ double measure_read_bandwidth(const void* buffer, size_t bytes);
 // (kAuto and unsupported paths become the best supported one).
 double measure_i8_mac_rate(KernelPath path);
 
+// The instruction peak of `path`'s int8 multiply sequence, in multiply-accumulates per second:
+// a register-only loop of the instructions its kernel is built on (vpdpbusd on zmm for vnni,
+// on ymm for avxvnni, vpmaddubsw + vpmaddwd + vpaddd for avx2, sdot for neon) with enough
+// independent chains to fill the ports, best of several trials. What the core can do, not
+// what a kernel does, so a compute floor built on it does not get more lenient when a kernel
+// gets slower. The scalar path has no such sequence: it returns measure_i8_mac_rate(kScalar).
+double measure_i8_peak_rate(KernelPath path);
+
 // Resident memory of a process, bytes: peak (VmHWM) and current (VmRSS). pid 0 is the calling
 // process (falling back to getrusage's peak where /proc is absent); zeros where unreadable.
 struct ProcessMemory {
