@@ -72,12 +72,12 @@ stage "[5/6] multi-threaded suites under ThreadSanitizer"
 cmake -S . -B build/tsan -G Ninja -DCMAKE_BUILD_TYPE=Release "${san_flags[@]}" \
   -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DSMODP_SANITIZE=thread -DSMODP_BUILD_TRAINER=OFF \
   -DSMODP_BUILD_SIM=OFF -DSMODP_BUILD_BENCH=OFF
-cmake --build build/tsan -j"$jobs" --target smodp runtime_policy_test smodp_dds_node_test \
+cmake --build build/tsan -j"$jobs" --target smodp runtime_policy_test runtime_thread_pool_test smodp_dds_node_test \
   smodp_dds_limits_test smodp_capi_test smodp_capi_exec_test annotate_server_test
 (cd build/tsan &&
   TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$supp/tsan.supp" \
   ctest --output-on-failure -j"$jobs" \
-    -R '^((Policy|NodeTest|NodeLimits|AnnotateServer)\..*|smodp_capi_(model|test|exec_test))$' \
+    -R '^((Policy|ThreadPool|NodeTest|NodeLimits|AnnotateServer)\..*|smodp_capi_(model|test|exec_test))$' \
     -E '^NodeTest\.Burst.*$')
 
 stage "[6/6] aarch64 cross build, tests and packages under qemu-aarch64"

@@ -3,6 +3,11 @@
 // computed by the same code in the same order whichever thread runs it, so results are
 // bit-identical for any thread count.
 //
+// The parts of a run() are claimed, not assigned: the calling thread takes part 0 and then
+// every part no worker has claimed yet, so a worker the OS has descheduled (a loaded robot
+// computer, other processes on the cores) costs nothing unless it already holds a part.
+// Which thread runs a part never changes what the part computes.
+//
 // Workers spin while a chunk is being computed (an act() call lasts milliseconds, too short
 // to sleep and wake per op) and sleep on a condition variable between calls: act() wakes them
 // once at its start (one futex call) and lets them sleep at its end. A wait that outlasts a
@@ -36,15 +41,25 @@ class ThreadPool {
   void begin();
   void end();
 
-  // Runs fn(ctx, p, size()) for every p on its own thread and returns when all are done.
+  // Runs fn(ctx, p, size()) for every p in [0, size()), each part once, on whichever thread
+  // claims it (part 0 on the caller), and returns when all are done.
   void run(Fn fn, void* ctx);
 
+  // Parts of the runs so far that a worker, not the caller, ran (for tests and profiling).
+  uint64_t parts_run_by_workers() const { return by_workers_.load(std::memory_order_relaxed); }
+
  private:
-  void work(int index);
+  void work();
+  // Claims the next unclaimed part of the current run: its index, or -1 when none is left.
+  int claim();
+  void run_part(int part, bool worker);
 
   std::vector<std::thread> workers_;
-  std::atomic<uint64_t> generation_{0};
-  std::atomic<int> pending_{0};
+  // The current run's generation (high 32 bits) and next unclaimed part (low 32 bits), one word
+  // so a claim cannot take a part of a run that has already been replaced by the next one.
+  std::atomic<uint64_t> ticket_{0};
+  std::atomic<int> done_{0};
+  std::atomic<uint64_t> by_workers_{0};
   std::atomic<bool> active_{false};
   bool stop_ = false;  // guarded by mutex_
   Fn fn_ = nullptr;
