@@ -1,18 +1,35 @@
 // Run-time selection of the kernel path from the CPU's features, and the dispatching entry
 // points. Feature checks read data the C runtime filled in at start-up (cpuid results in
-// libgcc's __cpu_model on x86-64, the auxiliary vector on aarch64): no system call.
+// libgcc's __cpu_model on x86-64, the auxiliary vector on aarch64) or run cpuid itself (AVX-VNNI):
+// no system call.
 #include <cstdlib>
 #include <cstring>
 
 #include "kernels/kernels.h"
 #include "smodp/runtime/kernels.h"
 
+#if defined(__x86_64__)
+#include <cpuid.h>
+#endif
 #if defined(__aarch64__) && defined(__linux__)
 #include <asm/hwcap.h>
 #include <sys/auxv.h>
 #endif
 
 namespace smodp::runtime {
+
+#if defined(__x86_64__)
+namespace {
+// AVX-VNNI is CPUID leaf 7, sub-leaf 1, EAX bit 4. Asked directly: clang's
+// __builtin_cpu_supports does not know the feature. The instruction is not a system call, and
+// the ymm state the OS must save is the one the avx2 check already requires.
+bool cpu_has_avx_vnni() {
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  if (!__get_cpuid_count(7, 1, &a, &b, &c, &d)) return false;
+  return (a >> 4) & 1u;
+}
+}  // namespace
+#endif
 
 const char* to_string(KernelPath p) {
   switch (p) {
@@ -66,7 +83,7 @@ bool kernel_path_supported(KernelPath p) {
 #endif
     case KernelPath::kAvxVnni:
 #if defined(__x86_64__)
-      return __builtin_cpu_supports("avxvnni") && __builtin_cpu_supports("avx2");
+      return __builtin_cpu_supports("avx2") && cpu_has_avx_vnni();
 #else
       return false;
 #endif
