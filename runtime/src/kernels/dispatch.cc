@@ -116,6 +116,26 @@ void linear_i8(KernelPath path, const int8_t* qa, const float* sa, int rows, int
   }
 }
 
+void linear_i4(KernelPath path, const int8_t* qa, const float* sa, int rows, int qa_stride,
+               const uint8_t* w, const float* sw, int w_stride, int in, int out, const float* bias,
+               float* y, int y_stride, bool accumulate) {
+  if (rows <= 0 || out <= 0) return;
+  switch (path) {
+#if defined(__x86_64__)
+    case KernelPath::kAvx2:
+      return linear_i4_avx2(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y, y_stride,
+                            accumulate);
+    case KernelPath::kAvx512Vnni:
+      return linear_i4_avx512vnni(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y,
+                                  y_stride, accumulate);
+#endif
+    default:
+      // aarch64 included: no NEON int4 path yet, the scalar twin runs there.
+      return linear_i4_scalar(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y, y_stride,
+                              accumulate);
+  }
+}
+
 void linear_f32(KernelPath path, const float* x, int rows, int x_stride, const float* w, int in,
                 int out, const float* bias, float* y, int y_stride, bool accumulate) {
   if (rows <= 0 || out <= 0) return;

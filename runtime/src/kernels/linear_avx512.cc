@@ -19,6 +19,7 @@
 #include <immintrin.h>
 
 #include "kernels/kernels.h"
+#include "kernels/vnni_ops.h"
 
 // GCC 12's AVX-512 lane-extract and masked-load intrinsics pass an undefined-vector placeholder
 // that its own -Wuninitialized flags once inlined into a target-attribute function: a false
@@ -27,8 +28,6 @@
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #endif
-
-#define SMODP_VNNI __attribute__((target("avx2,avx512f,avx512bw,avx512vnni")))
 
 // The loops over registers carry `#pragma GCC unroll`: unless they are unrolled before GCC
 // scalarises the arrays of vectors, the accumulators live on the stack.
@@ -55,29 +54,8 @@ constexpr int kL1ActivationBytes = 16 << 10;
 // Past the end of a block it prefetches the next block's (or the next layer's) bytes: harmless.
 constexpr int kPrefetchBytes = 4096;
 
-// 4 activation bytes read as one int32 (the broadcast operand); may alias the int8 rows.
-typedef int32_t __attribute__((may_alias, aligned(1))) word_alias;
-
-// acc += dot4(u, s) per lane. GCC 12 copies the accumulator around the vpdpbusd intrinsic
-// (one extra register move per product instruction); the asm form keeps it in place.
-SMODP_VNNI inline void dpbusd(__m512i& acc, __m512i u, __m512i s) {
-#if defined(__GNUC__) && !defined(__clang__)
-  __asm__("vpdpbusd %2, %1, %0" : "+v"(acc) : "v"(u), "v"(s));
-#else
-  acc = _mm512_dpbusd_epi32(acc, u, s);
-#endif
-}
-
-// acc += dot4(u, the 4 signed bytes at s in every lane): the broadcast is the instruction's
-// memory operand ({1to16}), so it costs no shuffle and no register.
-SMODP_VNNI inline void dpbusd_bcast(__m512i& acc, __m512i u, const int8_t* s) {
-  const word_alias* p = reinterpret_cast<const word_alias*>(s);
-#if defined(__GNUC__) && !defined(__clang__)
-  __asm__("vpdpbusd %2%{1to16%}, %1, %0" : "+v"(acc) : "v"(u), "m"(*p));
-#else
-  acc = _mm512_dpbusd_epi32(acc, u, _mm512_set1_epi32(*p));
-#endif
-}
+using vnni::dpbusd;
+using vnni::dpbusd_bcast;
 
 struct Args {
   const int8_t* qa;

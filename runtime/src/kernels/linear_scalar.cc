@@ -19,6 +19,31 @@ void linear_i8_scalar(const int8_t* qa, const float* sa, int rows, int qa_stride
   }
 }
 
+void linear_i4_scalar(const int8_t* qa, const float* sa, int rows, int qa_stride, const uint8_t* w,
+                      const float* sw, int w_stride, int in, int out, const float* bias, float* y,
+                      int y_stride, bool accumulate) {
+  const int groups = (in + 31) / 32;
+  for (int o = 0; o < out; ++o) {
+    // Channel o's bytes: 4 per 64-byte vector of its block; its scales 16 floats apart.
+    const uint8_t* wo = w + static_cast<long>(o / 16) * 16 * w_stride + (o % 16) * 4;
+    const float* so = sw + static_cast<long>(o / 16) * 16 * groups + o % 16;
+    for (int r = 0; r < rows; ++r) {
+      const int8_t* ar = qa + static_cast<long>(r) * qa_stride;
+      float t = 0.0f;
+      for (int s = 0; s < groups; ++s) {
+        int32_t acc = 0;
+        for (int i = 32 * s; i < 32 * s + 32; ++i) {
+          const uint8_t b = wo[(i / 8) * 64 + i % 4];
+          const int nib = (i / 4) % 2 ? b >> 4 : b & 0x0f;
+          acc += static_cast<int32_t>(ar[i]) * ((nib ^ 8) - 8);
+        }
+        t = add_i4_group(t, acc, so[16 * s]);
+      }
+      store_i4_result(t, sa[r], bias, o, y + static_cast<long>(r) * y_stride + o, accumulate);
+    }
+  }
+}
+
 void linear_f32_scalar(const float* x, int rows, int x_stride, const float* w, int in, int out,
                        const float* bias, float* y, int y_stride, bool accumulate) {
   for (int o = 0; o < out; ++o) {

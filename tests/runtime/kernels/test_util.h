@@ -70,6 +70,44 @@ inline void fill_row(I8Matrix* m, int r, int kind, std::mt19937* rng) {
   }
 }
 
+// An int4 weight [rows, cols] with a scale per channel and group of 32 inputs, row-major here;
+// pack_i4 / pack_i4_scales put it in the layout linear_i4 reads (docs/format.md).
+struct I4Matrix {
+  int rows = 0, cols = 0, groups = 0;
+  std::vector<int8_t> q;      // rows * cols, in [-7, 7]
+  std::vector<float> scales;  // rows * groups
+  I4Matrix(int r, int c)
+      : rows(r), cols(c), groups((c + 31) / 32), q(size_t(r) * c, 0), scales(size_t(r) * groups) {}
+  int8_t& at(int o, int i) { return q[size_t(o) * cols + i]; }
+  int8_t at(int o, int i) const { return q[size_t(o) * cols + i]; }
+  int stride() const { return 16 * groups; }  // bytes per channel
+};
+
+// Blocks of 16 channels, 16 * stride bytes each; in a block the 64 bytes at 64v hold inputs
+// 8v..8v+7, byte 4c + k input 8v + k of channel c (low nibble) and 8v + 4 + k (high nibble).
+inline std::vector<uint8_t> pack_i4(const I4Matrix& m) {
+  const int channels = round_up(m.rows, 16);
+  std::vector<uint8_t> p(size_t(channels) * m.stride(), 0);
+  for (int o = 0; o < m.rows; ++o)
+    for (int i = 0; i < m.cols; ++i) {
+      const size_t at =
+          size_t(o / 16) * 16 * m.stride() + size_t(i / 8) * 64 + (o % 16) * 4 + i % 4;
+      const uint8_t nib = uint8_t(m.at(o, i)) & 0x0f;
+      p[at] |= (i / 4) % 2 ? uint8_t(nib << 4) : nib;
+    }
+  return p;
+}
+
+// The same blocks: block b's 16 * groups floats, group s's 16 channels at 16s, padding zero.
+inline std::vector<float> pack_i4_scales(const I4Matrix& m) {
+  std::vector<float> p(size_t(round_up(m.rows, 16)) * m.groups, 0.0f);
+  for (int o = 0; o < m.rows; ++o)
+    for (int s = 0; s < m.groups; ++s)
+      p[size_t(o / 16) * 16 * m.groups + size_t(s) * 16 + o % 16] =
+          m.scales[size_t(o) * m.groups + s];
+  return p;
+}
+
 inline std::vector<float> random_floats(size_t n, float lo, float hi, std::mt19937* rng) {
   std::uniform_real_distribution<float> d(lo, hi);
   std::vector<float> v(n);
