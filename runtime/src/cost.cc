@@ -10,9 +10,8 @@ namespace smodp::runtime {
 namespace {
 
 uint64_t bytes_of(const TensorRef& t) {
-  if (t.type == TensorType::kF32) return t.data_bytes;
-  // The stored channels (padded to blocks of 16) and one scale per channel.
-  return t.data_bytes + static_cast<uint64_t>(t.shape[0]) * 4;
+  // The stored channels (padded to blocks of 16) and their scales (none for float32).
+  return t.data_bytes + static_cast<uint64_t>(t.scale_count()) * 4;
 }
 
 // Weight bytes and MACs of one phase; each tensor's bytes are counted once per phase.

@@ -23,12 +23,10 @@ int visible_columns(models::AttentionMode m, int r, int t_ctx, int t_all) {
   return t_all;
 }
 
-// Bytes a Linear reads: its weight (int8 rows with their scales, or float32) and its bias.
+// Bytes a Linear reads: its weight (int8 or int4 with their scales, or float32) and its bias.
 uint64_t linear_bytes(const TensorRef* weights, int index) {
   const TensorRef& t = weights[index];
-  uint64_t n = t.data_bytes + weights[index + 1].data_bytes;
-  if (t.type == TensorType::kI8) n += static_cast<uint64_t>(t.shape[0]) * sizeof(float);
-  return n;
+  return t.data_bytes + weights[index + 1].data_bytes + t.scale_count() * sizeof(float);
 }
 
 }  // namespace

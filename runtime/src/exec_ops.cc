@@ -271,7 +271,7 @@ struct LinearJob {
 
 void linear_part(void* ctx, int part, int parts) {
   const LinearJob& j = *static_cast<const LinearJob*>(ctx);
-  // int8 weights are stored in blocks of 16 output channels, and a part starts on a block.
+  // int8 and int4 weights are stored in blocks of 16 output channels; a part starts on one.
   int o0, o1;
   split_range(j.out, part, parts, j.t->type == TensorType::kF32 ? 4 : 16, &o0, &o1);
   if (o0 >= o1) return;
@@ -279,6 +279,13 @@ void linear_part(void* ctx, int part, int parts) {
   if (j.t->type == TensorType::kF32)
     kernels::linear_f32(j.path, j.x, j.rows, j.x_stride, j.t->f32() + static_cast<long>(o0) * j.in,
                         j.in, o1 - o0, bias, j.y + o0, j.y_stride, j.accumulate);
+  else if (j.t->type == TensorType::kI4)
+    // Scales are per (channel, group of 32 inputs), in the same blocks of 16 as the data.
+    kernels::linear_i4(j.path, j.qa, j.sa, j.rows, j.qa_stride,
+                       j.t->data + static_cast<long>(o0) * j.t->row_stride,
+                       j.t->scales + static_cast<long>(o0) * models::i4_groups(j.in),
+                       static_cast<int>(j.t->row_stride), j.in, o1 - o0, bias, j.y + o0, j.y_stride,
+                       j.accumulate);
   else
     kernels::linear_i8(j.path, j.qa, j.sa, j.rows, j.qa_stride,
                        j.t->i8() + static_cast<long>(o0) * j.t->row_stride, j.t->scales + o0,
@@ -305,7 +312,8 @@ void Exec::linear(int index, const float* x, int rows, int x_stride, float* y, i
       linear_part(&j, 0, 1);
     return;
   }
-  // int8 weights: quantise the activation rows per token, in blocks of the plan's row count.
+  // int8 and int4 weights: quantise the activation rows per token (int8 in both cases), in
+  // blocks of the plan's row count.
   const int max_rows = static_cast<int>(cfg.total_tokens() + 1);
   for (int r0 = 0; r0 < rows; r0 += max_rows) {
     const int n = rows - r0 < max_rows ? rows - r0 : max_rows;

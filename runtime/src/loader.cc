@@ -6,6 +6,7 @@
 #include "loader_config.h"
 #include "smodp/fb/smodp_model_generated.h"
 #include "smodp/models/crc32c.h"
+#include "smodp/models/int4_layout.h"
 #include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/model.h"
@@ -52,6 +53,7 @@ struct TensorCheck {
   const uint8_t* base;
   const flatbuffers::Vector<flatbuffers::Offset<fb::Tensor>>* tensors;
   bool verify_checksums;
+  uint32_t format_version;
   uint32_t index = 0;
   Status status;
 
@@ -97,109 +99,200 @@ struct TensorCheck {
     }
     const auto* data = t->data();
     if (!data) return Status::Error(ErrorCode::kCorruptModel, "tensor '%s' has no data", spec.name);
-    const uint64_t bytes = data->size();
     const uint64_t off = offset_in_file(base, data->data());
     if (off % kDataAlignment != 0)
       return Status::Error(ErrorCode::kCorruptModel,
                            "tensor '%s': data at file offset %llu is not %llu-byte aligned",
                            spec.name, static_cast<unsigned long long>(off),
                            static_cast<unsigned long long>(kDataAlignment));
-    const auto* scales = t->scales();
-    const uint64_t numel = static_cast<uint64_t>(spec.numel());
-
+    const bool quantized = t->dtype() == fb::DType::I8 || t->dtype() == fb::DType::I4;
+    if (quantized && spec.role != models::TensorRole::kLinearWeight)
+      return Status::Error(
+          ErrorCode::kCorruptModel, "tensor '%s' is %s but only linear weights may be (it is a %s)",
+          spec.name, t->dtype() == fb::DType::I8 ? "int8" : "int4", models::to_string(spec.role));
+    Status st;
     if (t->dtype() == fb::DType::F32) {
-      if (numel > bytes / 4 || numel * 4 != bytes)
-        return Status::Error(ErrorCode::kCorruptModel,
-                             "tensor '%s' (f32): %llu data bytes, expected %llu (offset %llu)",
-                             spec.name, static_cast<unsigned long long>(bytes),
-                             static_cast<unsigned long long>(numel) * 4ull,
-                             static_cast<unsigned long long>(off));
-      if (scales && scales->size() != 0)
-        return Status::Error(ErrorCode::kCorruptModel, "tensor '%s' (f32) carries scales",
-                             spec.name);
-      if (verify_checksums) {
-        Status s = check_crc(spec.name, "data", data->data(), bytes, t->data_crc());
-        if (!s.ok()) return s;
-        if (t->scales_crc() != 0)
-          return Status::Error(ErrorCode::kChecksumMismatch,
-                               "tensor '%s': scales CRC is 0x%08x but the tensor has no scales",
-                               spec.name, t->scales_crc());
-      }
-      const int64_t bad = first_non_finite(data->data(), numel);
-      if (bad >= 0)
-        return Status::Error(ErrorCode::kCorruptModel,
-                             "tensor '%s': value %lld is not finite (file offset %llu)", spec.name,
-                             static_cast<long long>(bad),
-                             static_cast<unsigned long long>(off + 4 * static_cast<uint64_t>(bad)));
+      st = check_f32(spec, t, off);
     } else if (t->dtype() == fb::DType::I8) {
-      if (spec.role != models::TensorRole::kLinearWeight)
+      st = check_i8(spec, t, off);
+    } else if (t->dtype() == fb::DType::I4) {
+      if (format_version < 3)
         return Status::Error(ErrorCode::kCorruptModel,
-                             "tensor '%s' is int8 but only linear weights may be (it is a %s)",
-                             spec.name, models::to_string(spec.role));
-      const uint64_t out = static_cast<uint64_t>(spec.shape[0]);
-      const uint64_t in = static_cast<uint64_t>(spec.shape[1]);
-      const uint64_t stride = t->row_stride();
-      if (stride < in || stride % kDataAlignment != 0)
-        return Status::Error(ErrorCode::kCorruptModel,
-                             "tensor '%s' (int8): row_stride %llu must be a multiple of %llu and "
-                             ">= %llu",
-                             spec.name, static_cast<unsigned long long>(stride),
-                             static_cast<unsigned long long>(kDataAlignment),
-                             static_cast<unsigned long long>(in));
-      // Channels are stored in whole blocks of 16 (models/int8_layout.h).
-      const uint64_t channels = static_cast<uint64_t>(models::i8_padded_channels(spec.shape[0]));
-      if (channels > bytes / stride || channels * stride != bytes)
-        return Status::Error(ErrorCode::kCorruptModel,
-                             "tensor '%s' (int8): %llu data bytes, expected %llu channels (%llu "
-                             "rounded up to 16) x %llu",
-                             spec.name, static_cast<unsigned long long>(bytes),
-                             static_cast<unsigned long long>(channels),
-                             static_cast<unsigned long long>(out),
-                             static_cast<unsigned long long>(stride));
-      if (!scales || scales->size() != out)
-        return Status::Error(
-            ErrorCode::kCorruptModel, "tensor '%s' (int8): %u scales, expected one per row (%llu)",
-            spec.name, scales ? scales->size() : 0u, static_cast<unsigned long long>(out));
-      const auto* sb = reinterpret_cast<const uint8_t*>(scales->data());
-      if (verify_checksums) {
-        Status s = check_crc(spec.name, "data", data->data(), bytes, t->data_crc());
-        if (!s.ok()) return s;
-        s = check_crc(spec.name, "scales", sb, out * 4, t->scales_crc());
-        if (!s.ok()) return s;
-      }
-      for (uint64_t r = 0; r < out; ++r) {
-        float sc;
-        std::memcpy(&sc, sb + 4 * r, 4);
-        if (!is_finite_bits(sb + 4 * r) || !(sc > 0.0f))
-          return Status::Error(ErrorCode::kCorruptModel,
-                               "tensor '%s': scale of row %llu is not a finite positive number",
-                               spec.name, static_cast<unsigned long long>(r));
-      }
-      // Every byte in storage order: block, group of 4 inputs, channel, input.
-      const uint8_t* p = data->data();
-      for (uint64_t b = 0; b < channels / models::kI8ChannelBlock; ++b)
-        for (uint64_t g = 0; g < stride / models::kI8InputGroup; ++g)
-          for (uint64_t c = 0; c < models::kI8ChannelBlock; ++c)
-            for (uint64_t k = 0; k < models::kI8InputGroup; ++k, ++p) {
-              const uint64_t o = b * models::kI8ChannelBlock + c;
-              const uint64_t i = g * models::kI8InputGroup + k;
-              const bool weight = o < out && i < in;
-              if (weight ? *p == 0x80u : *p != 0u)
-                return Status::Error(
-                    ErrorCode::kCorruptModel,
-                    "tensor '%s': weight %llu of channel %llu is %s (file offset %llu)", spec.name,
-                    static_cast<unsigned long long>(i), static_cast<unsigned long long>(o),
-                    weight ? "-128, outside [-127, 127]" : "padding that is not zero",
-                    static_cast<unsigned long long>(off + (p - data->data())));
-            }
+                             "tensor '%s' is int4, which needs format version 3; the file says %u",
+                             spec.name, format_version);
+      st = check_i4(spec, t, off);
     } else {
       return Status::Error(ErrorCode::kCorruptModel, "tensor '%s': unknown dtype %d", spec.name,
                            static_cast<int>(t->dtype()));
     }
+    if (!st.ok()) return st;
     if (!(t->max_abs_error() >= 0.0f) || !(t->rel_l2_error() >= 0.0f))
       return Status::Error(ErrorCode::kCorruptModel,
                            "tensor '%s': quantisation report holds a negative or NaN error",
                            spec.name);
+    return Status::Ok();
+  }
+
+  Status check_f32(const models::TensorSpec& spec, const fb::Tensor* t, uint64_t off) const {
+    const auto* data = t->data();
+    const auto* scales = t->scales();
+    const uint64_t bytes = data->size();
+    const uint64_t numel = static_cast<uint64_t>(spec.numel());
+    if (numel > bytes / 4 || numel * 4 != bytes)
+      return Status::Error(ErrorCode::kCorruptModel,
+                           "tensor '%s' (f32): %llu data bytes, expected %llu (offset %llu)",
+                           spec.name, static_cast<unsigned long long>(bytes),
+                           static_cast<unsigned long long>(numel) * 4ull,
+                           static_cast<unsigned long long>(off));
+    if (scales && scales->size() != 0)
+      return Status::Error(ErrorCode::kCorruptModel, "tensor '%s' (f32) carries scales", spec.name);
+    if (verify_checksums) {
+      Status s = check_crc(spec.name, "data", data->data(), bytes, t->data_crc());
+      if (!s.ok()) return s;
+      if (t->scales_crc() != 0)
+        return Status::Error(ErrorCode::kChecksumMismatch,
+                             "tensor '%s': scales CRC is 0x%08x but the tensor has no scales",
+                             spec.name, t->scales_crc());
+    }
+    const int64_t bad = first_non_finite(data->data(), numel);
+    if (bad >= 0)
+      return Status::Error(ErrorCode::kCorruptModel,
+                           "tensor '%s': value %lld is not finite (file offset %llu)", spec.name,
+                           static_cast<long long>(bad),
+                           static_cast<unsigned long long>(off + 4 * static_cast<uint64_t>(bad)));
+    return Status::Ok();
+  }
+
+  // What int8 and int4 weights share: data of round_up(out, 16) channels of `stride` (> 0)
+  // bytes, `n_scales` scales, then the CRCs of both.
+  Status check_quantized_sizes(const models::TensorSpec& spec, const fb::Tensor* t,
+                               const char* kind, uint64_t stride, uint64_t n_scales) const {
+    const uint64_t bytes = t->data()->size();
+    const uint64_t out = static_cast<uint64_t>(spec.shape[0]);
+    // Channels are stored in whole blocks of 16 (models/int8_layout.h, int4_layout.h).
+    const uint64_t channels = static_cast<uint64_t>(models::i8_padded_channels(spec.shape[0]));
+    if (channels > bytes / stride || channels * stride != bytes)
+      return Status::Error(ErrorCode::kCorruptModel,
+                           "tensor '%s' (%s): %llu data bytes, expected %llu channels (%llu "
+                           "rounded up to 16) x %llu",
+                           spec.name, kind, static_cast<unsigned long long>(bytes),
+                           static_cast<unsigned long long>(channels),
+                           static_cast<unsigned long long>(out),
+                           static_cast<unsigned long long>(stride));
+    const auto* scales = t->scales();
+    if (!scales || scales->size() != n_scales)
+      return Status::Error(ErrorCode::kCorruptModel, "tensor '%s' (%s): %u scales, expected %llu",
+                           spec.name, kind, scales ? scales->size() : 0u,
+                           static_cast<unsigned long long>(n_scales));
+    if (!verify_checksums) return Status::Ok();
+    Status s = check_crc(spec.name, "data", t->data()->data(), bytes, t->data_crc());
+    if (!s.ok()) return s;
+    return check_crc(spec.name, "scales", reinterpret_cast<const uint8_t*>(scales->data()),
+                     n_scales * 4, t->scales_crc());
+  }
+
+  // int8: one finite positive scale per row.
+  Status check_row_scales(const models::TensorSpec& spec, const fb::Tensor* t) const {
+    const auto* sb = reinterpret_cast<const uint8_t*>(t->scales()->data());
+    for (uint64_t r = 0; r < t->scales()->size(); ++r) {
+      float sc;
+      std::memcpy(&sc, sb + 4 * r, 4);
+      if (!is_finite_bits(sb + 4 * r) || !(sc > 0.0f))
+        return Status::Error(ErrorCode::kCorruptModel,
+                             "tensor '%s': scale of row %llu is not a finite positive number",
+                             spec.name, static_cast<unsigned long long>(r));
+    }
+    return Status::Ok();
+  }
+
+  Status check_i8(const models::TensorSpec& spec, const fb::Tensor* t, uint64_t off) const {
+    const uint64_t out = static_cast<uint64_t>(spec.shape[0]);
+    const uint64_t in = static_cast<uint64_t>(spec.shape[1]);
+    const uint64_t stride = t->row_stride();
+    if (stride < in || stride % kDataAlignment != 0 || stride == 0)
+      return Status::Error(ErrorCode::kCorruptModel,
+                           "tensor '%s' (int8): row_stride %llu must be a multiple of %llu and "
+                           ">= %llu",
+                           spec.name, static_cast<unsigned long long>(stride),
+                           static_cast<unsigned long long>(kDataAlignment),
+                           static_cast<unsigned long long>(in));
+    Status s = check_quantized_sizes(spec, t, "int8", stride, out);
+    if (!s.ok()) return s;
+    s = check_row_scales(spec, t);
+    if (!s.ok()) return s;
+    // Every byte in storage order: block, group of 4 inputs, channel, input.
+    const uint8_t* data = t->data()->data();
+    const uint8_t* p = data;
+    const uint64_t channels = t->data()->size() / stride;
+    for (uint64_t b = 0; b < channels / models::kI8ChannelBlock; ++b)
+      for (uint64_t g = 0; g < stride / models::kI8InputGroup; ++g)
+        for (uint64_t c = 0; c < models::kI8ChannelBlock; ++c)
+          for (uint64_t k = 0; k < models::kI8InputGroup; ++k, ++p) {
+            const uint64_t o = b * models::kI8ChannelBlock + c;
+            const uint64_t i = g * models::kI8InputGroup + k;
+            const bool weight = o < out && i < in;
+            if (weight ? *p == 0x80u : *p != 0u)
+              return Status::Error(
+                  ErrorCode::kCorruptModel,
+                  "tensor '%s': weight %llu of channel %llu is %s (file offset %llu)", spec.name,
+                  static_cast<unsigned long long>(i), static_cast<unsigned long long>(o),
+                  weight ? "-128, outside [-127, 127]" : "padding that is not zero",
+                  static_cast<unsigned long long>(off + (p - data)));
+          }
+    return Status::Ok();
+  }
+
+  Status check_i4(const models::TensorSpec& spec, const fb::Tensor* t, uint64_t off) const {
+    const int64_t out = spec.shape[0], in = spec.shape[1];
+    const uint64_t stride = t->row_stride();
+    if (stride != models::i4_row_stride(in))
+      return Status::Error(ErrorCode::kCorruptModel,
+                           "tensor '%s' (int4): row_stride %llu, expected %u (16 bytes per group "
+                           "of %d inputs, %lld inputs)",
+                           spec.name, static_cast<unsigned long long>(stride),
+                           models::i4_row_stride(in), models::kI4Group, static_cast<long long>(in));
+    Status s = check_quantized_sizes(spec, t, "int4", stride, models::i4_scale_count(out, in));
+    if (!s.ok()) return s;
+    // Scales in blocks: channel o's are at i4_scale_index; check them in storage order.
+    const int64_t groups = models::i4_groups(in);
+    const auto* sb = reinterpret_cast<const uint8_t*>(t->scales()->data());
+    for (uint64_t k = 0; k < t->scales()->size(); ++k) {
+      const int64_t o = static_cast<int64_t>(k) / (16 * groups) * 16 + static_cast<int64_t>(k) % 16;
+      float sc;
+      std::memcpy(&sc, sb + 4 * k, 4);
+      const bool ok = o < out ? is_finite_bits(sb + 4 * k) && sc > 0.0f : sc == 0.0f;
+      if (!ok)
+        return Status::Error(
+            ErrorCode::kCorruptModel, "tensor '%s': scale of channel %lld, group %lld is %s",
+            spec.name, static_cast<long long>(o),
+            static_cast<long long>(static_cast<int64_t>(k) / 16 % groups),
+            o < out ? "not a finite positive number" : "of a padding channel and not zero");
+    }
+    return check_i4_values(spec, t->data()->data(), t->data()->size(), stride, off);
+  }
+
+  // Every nibble in storage order: block, vector of 8 inputs, channel, input.
+  Status check_i4_values(const models::TensorSpec& spec, const uint8_t* data, uint64_t bytes,
+                         uint64_t stride, uint64_t off) const {
+    const uint64_t out = static_cast<uint64_t>(spec.shape[0]);
+    const uint64_t in = static_cast<uint64_t>(spec.shape[1]);
+    const uint8_t* p = data;
+    for (uint64_t b = 0; b < bytes / (16 * stride); ++b)
+      for (uint64_t v = 0; v < stride / 4; ++v)
+        for (uint64_t c = 0; c < 16; ++c)
+          for (uint64_t k = 0; k < 4; ++k, ++p)
+            for (uint64_t half = 0; half < 2; ++half) {
+              const uint64_t o = b * 16 + c, i = 8 * v + 4 * half + k;
+              const unsigned nib = half ? *p >> 4 : *p & 0x0fu;
+              const bool weight = o < out && i < in;
+              if (weight ? nib == 0x8u : nib != 0u)
+                return Status::Error(
+                    ErrorCode::kCorruptModel,
+                    "tensor '%s': weight %llu of channel %llu is %s (file offset %llu)", spec.name,
+                    static_cast<unsigned long long>(i), static_cast<unsigned long long>(o),
+                    weight ? "-8, outside [-7, 7]" : "padding that is not zero",
+                    static_cast<unsigned long long>(off + (p - data)));
+            }
     return Status::Ok();
   }
 
@@ -322,12 +415,12 @@ Status load_model(const void* data, size_t size, ModelView* out, const LoadOptio
                          "bounds of the %zu-byte file (truncated or damaged)",
                          size);
   const fb::Model* m = fb::GetModel(base);
-  if (m->format_version() != kFormatVersion)
+  if (m->format_version() < kMinFormatVersion || m->format_version() > kFormatVersion)
     return Status::Error(ErrorCode::kUnsupportedModel,
-                         "format version %u, this runtime reads version %u: re-convert the "
+                         "format version %u, this runtime reads versions %u to %u: re-convert the "
                          "checkpoint with this version's smodp convert (version 2 changed the "
-                         "int8 weight layout)",
-                         m->format_version(), kFormatVersion);
+                         "int8 weight layout, version 3 added int4 weights)",
+                         m->format_version(), kMinFormatVersion, kFormatVersion);
   const uint64_t crc_off = file_crc_offset(base, m);
   if (crc_off == 0) return Status::Error(ErrorCode::kCorruptModel, "the file_crc field is missing");
 
@@ -335,7 +428,7 @@ Status load_model(const void* data, size_t size, ModelView* out, const LoadOptio
   Status s = detail::read_config(m->config(), &cfg);
   if (!s.ok()) return s;
 
-  TensorCheck tc{base, m->tensors(), opts.verify_checksums};
+  TensorCheck tc{base, m->tensors(), opts.verify_checksums, m->format_version(), 0, Status()};
   models::for_each_tensor(cfg, [&tc](const models::TensorSpec& spec) { tc.check(spec); });
   if (!tc.status.ok()) return tc.status;
   const uint32_t stored = m->tensors() ? m->tensors()->size() : 0;
@@ -380,13 +473,15 @@ TensorRef ModelView::tensor(int index) const {
   if (index < 0 || index >= tensor_count()) return r;
   const fb::Tensor* t = root_->tensors()->Get(static_cast<uint32_t>(index));
   r.name = t->name()->c_str();
-  r.type = t->dtype() == fb::DType::I8 ? TensorType::kI8 : TensorType::kF32;
+  r.type = t->dtype() == fb::DType::I8   ? TensorType::kI8
+           : t->dtype() == fb::DType::I4 ? TensorType::kI4
+                                         : TensorType::kF32;
   r.rank = static_cast<int>(t->shape()->size());
   for (int i = 0; i < 4; ++i) r.shape[i] = i < r.rank ? t->shape()->Get(i) : 0;
   r.data = t->data()->data();
   r.data_bytes = t->data()->size();
-  r.scales = r.type == TensorType::kI8 ? t->scales()->data() : nullptr;
-  r.row_stride = r.type == TensorType::kI8 ? t->row_stride() : 0;
+  r.scales = r.quantized() ? t->scales()->data() : nullptr;
+  r.row_stride = r.quantized() ? t->row_stride() : 0;
   r.max_abs_error = t->max_abs_error();
   r.rel_l2_error = t->rel_l2_error();
   return r;

@@ -67,17 +67,22 @@ struct RefCheck {
         return Status::Error(ErrorCode::kCorruptModel, "tensor '%s': bad float32 data", spec.name);
       return Status::Ok();
     }
-    if (!spec.is_linear() || t.type != TensorType::kI8)
+    if (!spec.is_linear() || !t.quantized())
       return Status::Error(ErrorCode::kUnsupportedModel,
-                           "tensor '%s': only linear weights may be int8", spec.name);
+                           "tensor '%s': only linear weights may be int8 or int4", spec.name);
+    const char* kind = t.type == TensorType::kI8 ? "int8" : "int4";
     if (fp32)
       return Status::Error(ErrorCode::kUnsupportedModel,
                            "the float32 path needs every linear stored as float32 (convert with "
-                           "--quantize none); tensor '%s' is int8",
-                           spec.name);
-    if (!t.scales || t.row_stride % 64 != 0 || t.row_stride < spec.shape[1] ||
-        t.data_bytes < models::i8_data_bytes(spec.shape[0], t.row_stride))
-      return Status::Error(ErrorCode::kCorruptModel, "tensor '%s': bad int8 layout", spec.name);
+                           "--quantize none); tensor '%s' is %s",
+                           spec.name, kind);
+    const bool ok = t.type == TensorType::kI8
+                        ? t.row_stride % 64 == 0 && t.row_stride >= spec.shape[1] &&
+                              t.data_bytes >= models::i8_data_bytes(spec.shape[0], t.row_stride)
+                        : t.row_stride == models::i4_row_stride(spec.shape[1]) &&
+                              t.data_bytes >= models::i4_data_bytes(spec.shape[0], t.row_stride);
+    if (!t.scales || !ok)
+      return Status::Error(ErrorCode::kCorruptModel, "tensor '%s': bad %s layout", spec.name, kind);
     return Status::Ok();
   }
 };

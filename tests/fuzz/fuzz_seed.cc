@@ -1,5 +1,5 @@
-// Writes valid models (f32, int8 experts, int8 everywhere, dense routing) into a directory as
-// the fuzzer's seed corpus, so it starts from files that get past the verifier.
+// Writes valid models (f32, int8 experts, int8 everywhere, int4 experts, dense routing) into a
+// directory as the fuzzer's seed corpus, so it starts from files that get past the verifier.
 #include <cstdio>
 #include <string>
 
@@ -16,14 +16,16 @@ int main(int argc, char** argv) {
     TestModelOptions opts;
     bool dense;
   };
-  TestModelOptions f32, experts, all, plain;
+  TestModelOptions f32, experts, all, int4, plain;
   f32.int8_experts = false;
   all.int8_all_linear = true;
+  int4.int4_experts = true;
   plain.tasks = 0;
   plain.skills = 0;
   const Seed seeds[] = {{"tiny_f32", f32, false},
                         {"tiny_experts", experts, false},
                         {"tiny_all", all, false},
+                        {"tiny_experts_int4", int4, false},
                         {"tiny_dense", plain, true}};
   for (const Seed& s : seeds) {
     auto cfg = smodp::testing::tiny_config();

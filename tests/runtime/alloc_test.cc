@@ -29,7 +29,8 @@ TEST(Alloc, ActNeverAllocates) {
   for (auto a : {models::AttentionMode::kBlock, models::AttentionMode::kFull})
     for (auto rt :
          {models::RoutingMode::kSkill, models::RoutingMode::kNoise, models::RoutingMode::kDense})
-      for (auto q : {testing::Quant::kNone, testing::Quant::kExperts, testing::Quant::kAll}) {
+      for (auto q : {testing::Quant::kNone, testing::Quant::kExperts, testing::Quant::kAll,
+                     testing::Quant::kExpertsInt4}) {
         auto c = testing::tiny_config();
         c.attention = a;
         c.routing = rt;
@@ -41,7 +42,7 @@ TEST(Alloc, ActNeverAllocates) {
         PolicyOptions o;
         o.trace = &sink;
         // The thread pool is created with the policy; act() then wakes it without allocating.
-        o.threads = q == testing::Quant::kExperts ? 2 : 1;
+        o.threads = q == testing::Quant::kExperts || q == testing::Quant::kExpertsInt4 ? 2 : 1;
         Policy p;
         ASSERT_TRUE(Policy::create(m.weights(), arena.get(), m.arena_bytes(), o, &p).ok());
         testing::TestObservation obs(c);

@@ -240,13 +240,15 @@ TEST(Policy, Fp32PathNeedsFloatLinears) {
   o.fp32 = true;
   Runner q(c, Quant::kExperts, o);
   EXPECT_EQ(q.status.code, ErrorCode::kUnsupportedModel) << q.status.message;
+  Runner q4(c, Quant::kExpertsInt4, o);
+  EXPECT_EQ(q4.status.code, ErrorCode::kUnsupportedModel) << q4.status.message;
   Runner f(c, Quant::kNone, o);
   EXPECT_TRUE(f.status.ok()) << f.status.message;
 }
 
 TEST(Policy, EveryKernelPathGivesTheSameChunk) {
   const auto c = testing::tiny_config();
-  for (Quant q : {Quant::kNone, Quant::kExperts, Quant::kAll}) {
+  for (Quant q : {Quant::kNone, Quant::kExperts, Quant::kAll, Quant::kExpertsInt4}) {
     PolicyOptions o;
     o.kernel = KernelPath::kScalar;
     Runner ref(c, q, o);
@@ -272,7 +274,7 @@ TEST(Policy, AnyThreadCountGivesTheSameChunk) {
   c.d_model = 256;
   c.expert_hidden = 1024;
   for (auto a : {models::AttentionMode::kBlock, models::AttentionMode::kFull})
-    for (Quant q : {Quant::kNone, Quant::kExperts, Quant::kAll}) {
+    for (Quant q : {Quant::kNone, Quant::kExperts, Quant::kAll, Quant::kExpertsInt4}) {
       c.attention = a;
       PolicyOptions o;
       Runner ref(c, q, o);
@@ -309,7 +311,7 @@ TEST(Policy, SparseDispatchEqualsDenseWithZeroedGates) {
   for (auto a : {models::AttentionMode::kBlock, models::AttentionMode::kCausal,
                  models::AttentionMode::kFull})
     for (auto rt : {models::RoutingMode::kSkill, models::RoutingMode::kNoise})
-      for (Quant q : {Quant::kNone, Quant::kExperts}) {
+      for (Quant q : {Quant::kNone, Quant::kExperts, Quant::kExpertsInt4}) {
         const auto c = with(a, rt);
         PolicyOptions o;
         Runner sparse(c, q, o);

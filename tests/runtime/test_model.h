@@ -1,5 +1,6 @@
-// Test models for the runtime without a model file: every tensor of a config in memory, float32
-// or int8 (quantised here, per output row), exposed as runtime::PolicyWeights. Needs only the
+// Test models for the runtime without a model file: every tensor of a config in memory, float32,
+// int8 (quantised here, per output row) or int4 (per row and group of 32 inputs), exposed as
+// runtime::PolicyWeights. Needs only the
 // models core library, so it works in the runtime-only build.
 #pragma once
 
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "smodp/models/diffusion.h"
+#include "smodp/models/int4_layout.h"
 #include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/memory_plan.h"
@@ -20,7 +22,8 @@
 
 namespace smodp::testing {
 
-enum class Quant { kNone, kExperts, kAll };
+// kExpertsInt4: the experts' linear weights int4, everything else float32.
+enum class Quant { kNone, kExperts, kAll, kExpertsInt4 };
 
 struct AlignedFree {
   void operator()(void* p) const { std::free(p); }
@@ -145,7 +148,9 @@ class TestModel {
     for (int i = 0; i < 4; ++i) r.shape[i] = s.shape[i];
     const bool q =
         s.is_linear() && (quant == Quant::kAll || (quant == Quant::kExperts && s.is_expert()));
-    if (!q) {
+    if (s.is_linear() && s.is_expert() && quant == Quant::kExpertsInt4) {
+      add_i4(s, &r, v);
+    } else if (!q) {
       auto bytes = aligned_bytes(v.size() * 4);
       std::memcpy(bytes.get(), v.data(), v.size() * 4);
       r.type = runtime::TensorType::kF32;
@@ -178,6 +183,34 @@ class TestModel {
     }
     refs_.push_back(r);
     f32_.push_back(std::move(v));
+  }
+
+  // Per channel and group of 32 inputs: scale = max|w| / 7 (1 for a zero group).
+  void add_i4(const models::TensorSpec& s, runtime::TensorRef* r, const std::vector<float>& v) {
+    const int64_t out = s.shape[0], in = s.shape[1], groups = models::i4_groups(in);
+    const uint32_t stride = models::i4_row_stride(in);
+    const size_t n = static_cast<size_t>(models::i4_data_bytes(out, stride));
+    auto bytes = aligned_bytes(n);
+    scales_.push_back(std::vector<float>(models::i4_scale_count(out, in), 0.0f));
+    auto& sc = scales_.back();
+    for (int64_t o = 0; o < out; ++o)
+      for (int64_t g = 0; g < groups; ++g) {
+        float mx = 0;
+        for (int64_t i = 32 * g; i < in && i < 32 * g + 32; ++i)
+          mx = std::fmax(mx, std::fabs(v[o * in + i]));
+        const float scale = mx > 0 ? mx / 7.0f : 1.0f;
+        sc[models::i4_scale_index(o, g, groups)] = scale;
+        for (int64_t i = 32 * g; i < in && i < 32 * g + 32; ++i)
+          models::i4_store(bytes.get(), o, i, stride,
+                           static_cast<int>(std::fmax(
+                               -7.0f, std::fmin(7.0f, std::nearbyint(v[o * in + i] / scale)))));
+      }
+    r->type = runtime::TensorType::kI4;
+    r->data = bytes.get();
+    r->data_bytes = n;
+    r->scales = sc.data();
+    r->row_stride = stride;
+    blobs_.push_back(std::move(bytes));
   }
 
   models::ModelConfig cfg_;

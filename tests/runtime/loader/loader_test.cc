@@ -7,6 +7,7 @@
 #include <string>
 
 #include "smodp/fb/smodp_model_generated.h"
+#include "smodp/models/int4_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/model.h"
 #include "test_model.h"
@@ -144,13 +145,112 @@ TEST(Loader, RejectsAWrongIdentifier) {
 TEST(Loader, RejectsAnotherFormatVersion) {
   testing::TestModelOptions o;
   // Version 1 stored int8 weights row by row: such a file must not be read as blocks.
-  for (uint32_t version : {1u, 3u}) {
+  for (uint32_t version : {1u, 4u}) {
     o.format_version = version;
     const Status s = load(build_test_model(tiny_config(), o));
     EXPECT_EQ(s.code, ErrorCode::kUnsupportedModel);
     EXPECT_TRUE(contains(s.message, ("format version " + std::to_string(version)).c_str()))
         << s.message;
     EXPECT_TRUE(contains(s.message, "re-convert")) << s.message;
+  }
+}
+
+TEST(Loader, LoadsInt4ExpertsFromAVersion3File) {
+  auto cfg = tiny_config();
+  cfg.expert_hidden = 40;  // fc1 [40, 64]: padding channels; fc2 [64, 40]: padding inputs
+  testing::TestModelOptions o;
+  o.int4_experts = true;
+  const auto file = build_test_model(cfg, o);
+  ModelView v;
+  const Status s = load(file, &v);
+  ASSERT_TRUE(s.ok()) << s.message;
+  EXPECT_EQ(v.flatbuffer()->format_version(), 3u);
+  const auto specs = models::tensor_list(cfg);
+  int int4 = 0;
+  for (int i = 0; i < v.tensor_count(); ++i) {
+    const auto t = v.tensor(i);
+    if (!(specs[i].is_expert() && specs[i].is_linear())) {
+      EXPECT_EQ(t.type, runtime::TensorType::kF32) << t.name;
+      continue;
+    }
+    ++int4;
+    EXPECT_EQ(t.type, runtime::TensorType::kI4) << t.name;
+    EXPECT_EQ(t.row_stride, models::i4_row_stride(specs[i].shape[1])) << t.name;
+    EXPECT_EQ(t.data_bytes, models::i4_data_bytes(specs[i].shape[0], t.row_stride));
+    EXPECT_EQ(t.scale_count(), models::i4_scale_count(specs[i].shape[0], specs[i].shape[1]));
+    EXPECT_EQ((t.data - file.data()) % 64, 0) << t.name;
+  }
+  EXPECT_EQ(int4, 2 * cfg.n_layers * cfg.n_experts);
+  // The version-2 files of every other dtype mix still load (RejectsAnotherFormatVersion and
+  // LoadsAValidFile... cover them); an int4 tensor in a version-2 file does not.
+  o.format_version = 2;
+  const Status old = load(build_test_model(cfg, o));
+  EXPECT_EQ(old.code, ErrorCode::kCorruptModel);
+  EXPECT_TRUE(contains(old.message, "needs format version 3")) << old.message;
+}
+
+TEST(Loader, Int4ValueChecksCatchWhatChecksumsCannot) {
+  auto cfg = tiny_config();
+  cfg.expert_hidden = 40;
+  testing::TestModelOptions o;
+  o.int4_experts = true;
+  const auto good = build_test_model(cfg, o);
+  ASSERT_TRUE(load(good).ok());
+  auto expect_corrupt = [](std::vector<uint8_t> f, const char* a, const char* b) {
+    refresh_checksums(f);
+    const Status s = load(f);
+    EXPECT_EQ(s.code, ErrorCode::kCorruptModel) << s.message;
+    EXPECT_TRUE(contains(s.message, a) && contains(s.message, b)) << s.message;
+  };
+  const char* fc1 = "layers.0.experts.1.fc1.weight";  // [40, 64]: row_stride 32
+  const char* fc2 = "layers.1.experts.0.fc2.weight";  // [64, 40]: row_stride 32
+  {
+    // Byte 4 * 3 + 1 of vector 0: input 1 (low nibble) of channel 3; 0x8 is -8.
+    auto f = good;
+    uint8_t& b = f[data_offset(f, fc1) + 4 * 3 + 1];
+    b = static_cast<uint8_t>((b & 0xf0) | 0x08);
+    expect_corrupt(f, fc1, "weight 1 of channel 3 is -8");
+  }
+  {
+    // The high nibble of the same byte is input 5 of channel 3.
+    auto f = good;
+    uint8_t& b = f[data_offset(f, fc1) + 4 * 3 + 1];
+    b = static_cast<uint8_t>((b & 0x0f) | 0x80);
+    expect_corrupt(f, fc1, "weight 5 of channel 3 is -8");
+  }
+  {
+    // Channels 40..47 of fc1's third block are padding: byte 4 * 9 of the block's first
+    // vector is input 0 of channel 41. Blocks are 16 * 32 bytes.
+    auto f = good;
+    f[data_offset(f, fc1) + 2 * 16 * 32 + 4 * 9] = 0x10;
+    expect_corrupt(f, fc1, "weight 4 of channel 41 is padding");
+  }
+  {
+    // fc2's inputs 40..63 are padding: vector 5 (inputs 40..47), channel 2, high nibble of
+    // byte k = 3 is input 47.
+    auto f = good;
+    f[data_offset(f, fc2) + 5 * 64 + 4 * 2 + 3] = 0x70;
+    expect_corrupt(f, fc2, "weight 47 of channel 2 is padding");
+  }
+  auto scales_at = [](std::vector<uint8_t>& f, const char* name) -> float* {
+    const fb::Model* m = fb::GetModel(f.data());
+    for (const fb::Tensor* u : *m->tensors())
+      if (u->name()->str() == name)
+        return reinterpret_cast<float*>(
+            f.data() + (reinterpret_cast<const uint8_t*>(u->scales()->data()) - f.data()));
+    return nullptr;
+  };
+  {
+    // fc1 has 2 groups: block 0's scales are 32 floats, group 1's channel 5 at 16 + 5.
+    auto f = good;
+    scales_at(f, fc1)[16 + 5] = -0.5f;
+    expect_corrupt(f, fc1, "scale of channel 5, group 1 is not a finite positive");
+  }
+  {
+    // Block 2 (channels 32..47) starts at float 64; channel 44 of group 0 is padding.
+    auto f = good;
+    scales_at(f, fc1)[64 + 12] = 1.0f;
+    expect_corrupt(f, fc1, "scale of channel 44, group 0 is of a padding channel");
   }
 }
 

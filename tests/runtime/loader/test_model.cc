@@ -5,6 +5,7 @@
 #include "smodp/fb/smodp_model_generated.h"
 #include "smodp/models/crc32c.h"
 #include "smodp/models/diffusion.h"
+#include "smodp/models/int4_layout.h"
 #include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/memory_plan.h"
@@ -23,6 +24,35 @@ void put_u32(uint8_t* p, uint32_t v) {
   std::memcpy(p, &v, 4);
 }
 
+// An int4 weight: values in [-7, 7] from the counter, scales per channel and group, zero for
+// padding channels (models/int4_layout.h).
+flatbuffers::Offset<fb::Tensor> add_i4(flatbuffers::FlatBufferBuilder& b,
+                                       const models::TensorSpec& s, uint64_t* counter) {
+  const int64_t out = s.shape[0], in = s.shape[1], groups = models::i4_groups(in);
+  const uint32_t stride = models::i4_row_stride(in);
+  const size_t n = static_cast<size_t>(models::i4_data_bytes(out, stride));
+  uint8_t* buf = nullptr;
+  b.ForceVectorAlignment(n, 1, 64);
+  const auto data = b.CreateUninitializedVector(n, 1, &buf);
+  std::memset(buf, 0, n);
+  for (int64_t r = 0; r < out; ++r)
+    for (int64_t j = 0; j < in; ++j)
+      models::i4_store(buf, r, j, stride,
+                       static_cast<int>(models::noise_word(7, (*counter)++) % 15) - 7);
+  const uint32_t data_crc = models::crc32c(0, buf, n);
+  std::vector<float> scales(models::i4_scale_count(out, in), 0.0f);
+  for (int64_t r = 0; r < out; ++r)
+    for (int64_t g = 0; g < groups; ++g)
+      scales[models::i4_scale_index(r, g, groups)] = 0.01f * static_cast<float>(1 + (r + g) % 5);
+  const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);
+  const auto sc = b.CreateVector(scales);
+  const auto name = b.CreateString(s.name);
+  const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
+  return fb::CreateTensor(b, name, fb::DType::I4, shape, stride,
+                          flatbuffers::Offset<flatbuffers::Vector<uint8_t>>(data), sc, data_crc,
+                          scales_crc, 0.004f, 0.07f);
+}
+
 }  // namespace
 
 models::ModelConfig tiny_config() {
@@ -37,9 +67,12 @@ std::vector<uint8_t> build_test_model(const models::ModelConfig& cfg, const Test
   std::vector<flatbuffers::Offset<fb::Tensor>> tensors;
   uint64_t counter = 0;
   models::for_each_tensor(cfg, [&](const models::TensorSpec& s) {
+    const bool q4 = s.is_linear() && o.int4_experts && s.is_expert();
     const bool q = s.is_linear() && (o.int8_all_linear || (o.int8_experts && s.is_expert()));
     uint8_t* buf = nullptr;
-    if (q) {
+    if (q4) {
+      tensors.push_back(add_i4(b, s, &counter));
+    } else if (q) {
       const int64_t out = s.shape[0], in = s.shape[1];
       const uint32_t stride = models::i8_row_stride(in);
       const size_t n = static_cast<size_t>(models::i8_data_bytes(out, stride));
@@ -150,7 +183,7 @@ std::vector<uint8_t> build_test_model(const models::ModelConfig& cfg, const Test
   const auto config = cb.Finish();
 
   fb::ModelBuilder mb(b);
-  mb.add_format_version(o.format_version);
+  mb.add_format_version(o.format_version ? o.format_version : o.int4_experts ? 3u : 2u);
   mb.add_config(config);
   mb.add_plan(plan_off);
   mb.add_tensors(tensor_vec);

@@ -12,9 +12,10 @@ namespace smodp::testing {
 struct TestModelOptions {
   bool int8_experts = true;      // expert linear weights as int8, the rest f32
   bool int8_all_linear = false;  // every linear weight as int8
+  bool int4_experts = false;     // expert linear weights as int4 (wins over int8_experts)
   int tasks = 2;
   int skills = 2;
-  uint32_t format_version = 2;   // runtime::kFormatVersion
+  uint32_t format_version = 0;   // 0: 3 with int4 tensors, else 2 (what the converter writes)
   int64_t plan_arena_delta = 0;  // added to the stored arena_bytes (a plan from elsewhere)
 };
 

@@ -6,6 +6,7 @@
 #include <cstdint>
 
 #include "smodp/models/config.h"
+#include "smodp/models/int4_layout.h"
 #include "smodp/runtime/memory_plan.h"
 #include "smodp/runtime/status.h"
 
@@ -15,22 +16,34 @@ struct Model;
 
 namespace smodp::runtime {
 
-enum class TensorType : uint8_t { kF32 = 0, kI8 = 1 };
+enum class TensorType : uint8_t { kF32 = 0, kI8 = 1, kI4 = 2 };
 
 struct TensorRef {
   const char* name;
   TensorType type;
   int rank;
   int64_t shape[4];
-  const uint8_t* data;  // F32: numel floats; I8: models/int8_layout.h, i8_data_bytes bytes
+  // F32: numel floats; I8: models/int8_layout.h, i8_data_bytes bytes; I4: models/int4_layout.h,
+  // i4_data_bytes bytes.
+  const uint8_t* data;
   size_t data_bytes;
-  const float* scales;  // I8 only: one per output channel (shape[0], not padded)
-  uint32_t row_stride;  // I8 only: bytes per channel, round_up(in, 64)
+  // I8: one per output channel (shape[0], not padded); I4: one per channel and group of 32
+  // inputs in blocks of 16 channels (i4_scale_count, padding channels included); F32: null.
+  const float* scales;
+  uint32_t row_stride;  // I8: bytes per channel, round_up(in, 64); I4: 16 * ceil(in / 32)
   float max_abs_error;  // quantisation report (0 for F32)
   float rel_l2_error;
 
   const float* f32() const { return reinterpret_cast<const float*>(data); }
   const int8_t* i8() const { return reinterpret_cast<const int8_t*>(data); }
+  bool quantized() const { return type == TensorType::kI8 || type == TensorType::kI4; }
+  // Floats in `scales` (0 for F32).
+  size_t scale_count() const {
+    if (type == TensorType::kI8) return static_cast<size_t>(shape[0]);
+    if (type == TensorType::kI4)
+      return static_cast<size_t>(models::i4_scale_count(shape[0], shape[1]));
+    return 0;
+  }
 };
 
 struct TaskRef {
@@ -94,8 +107,12 @@ Status peek_arena_bytes(const void* data, size_t size, uint64_t* arena_bytes);
 // `crc_offset`) taken as zero: what Model.file_crc stores. The converter uses the same function.
 uint32_t file_crc32c(const void* data, size_t size, uint64_t crc_offset);
 
-// 2: int8 weights in blocks of 16 interleaved output channels (models/int8_layout.h);
-// 1 stored them row by row. A file of another version is rejected: re-convert it.
-inline constexpr uint32_t kFormatVersion = 2;
+// 3: int4 weights (DType I4, models/int4_layout.h) may occur; 2: int8 weights in blocks of 16
+// interleaved output channels (models/int8_layout.h); 1 stored them row by row. The runtime
+// reads versions kMinFormatVersion..kFormatVersion, anything else is rejected: re-convert it.
+// The converter writes the lowest version that holds the file's dtypes (3 only with an I4
+// tensor), so float32 and int8 files stay readable by version-2 runtimes.
+inline constexpr uint32_t kFormatVersion = 3;
+inline constexpr uint32_t kMinFormatVersion = 2;
 
 }  // namespace smodp::runtime
