@@ -10,6 +10,7 @@
 #include "smodp/fb/smodp_model_generated.h"
 #include "smodp/models/config_json.h"
 #include "smodp/models/crc32c.h"
+#include "smodp/models/int4_layout.h"
 #include "smodp/models/int8_layout.h"
 #include "smodp/models/tensors.h"
 #include "smodp/runtime/memory_plan.h"
@@ -24,15 +25,111 @@ namespace {
 
 constexpr uint32_t kAlign = 64;
 
-bool quantized(const models::TensorSpec& s, Quantize q) {
-  if (!s.is_linear()) return false;
-  return q == Quantize::kAll || (q == Quantize::kExperts && s.is_expert());
+fb::DType dtype_of(const models::TensorSpec& s, Quantize q) {
+  if (!s.is_linear()) return fb::DType::F32;
+  if (q == Quantize::kAll || (q == Quantize::kExperts && s.is_expert())) return fb::DType::I8;
+  if (q == Quantize::kExpertsInt4 && s.is_expert()) return fb::DType::I4;
+  return fb::DType::F32;
 }
 
 uint64_t file_bytes_of(const models::TensorSpec& s, Quantize q) {
-  if (quantized(s, q))
-    return models::i8_data_bytes(s.shape[0], models::i8_row_stride(s.shape[1])) + 4 * s.shape[0];
-  return 4 * static_cast<uint64_t>(s.numel());
+  switch (dtype_of(s, q)) {
+    case fb::DType::I8:
+      return models::i8_data_bytes(s.shape[0], models::i8_row_stride(s.shape[1])) + 4 * s.shape[0];
+    case fb::DType::I4:
+      return models::i4_data_bytes(s.shape[0], models::i4_row_stride(s.shape[1])) +
+             4 * models::i4_scale_count(s.shape[0], s.shape[1]);
+    default:
+      return 4 * static_cast<uint64_t>(s.numel());
+  }
+}
+
+using TensorOffset = flatbuffers::Offset<fb::Tensor>;
+using DataOffset = flatbuffers::Offset<flatbuffers::Vector<uint8_t>>;
+
+void set_errors(TensorReport* rep, double err_sq, double ref_sq, double max_abs) {
+  rep->max_abs_error = static_cast<float>(max_abs);
+  rep->rel_l2_error = ref_sq > 0.0 ? static_cast<float>(std::sqrt(err_sq / ref_sq)) : 0.0f;
+}
+
+// The three tensor writers: each creates the data vector first (its `buf` is only valid until
+// the builder's next write), then the scales, name and shape, and fills in `rep`.
+TensorOffset write_i8(flatbuffers::FlatBufferBuilder& b, const models::TensorSpec& s,
+                      const float* w, TensorReport* rep) {
+  const int64_t out = s.shape[0], in = s.shape[1];
+  const uint32_t stride = models::i8_row_stride(in);
+  const size_t n = static_cast<size_t>(models::i8_data_bytes(out, stride));
+  std::vector<float> scales(static_cast<size_t>(out));
+  uint8_t* buf = nullptr;
+  b.ForceVectorAlignment(n, 1, kAlign);
+  const auto data = b.CreateUninitializedVector(n, 1, &buf);
+  // Each row is quantised on its own, then scattered into the interleaved layout
+  // (models/int8_layout.h); padding channels and inputs stay zero.
+  std::memset(buf, 0, n);
+  std::vector<int8_t> row(stride);
+  double err_sq = 0.0, ref_sq = 0.0, max_abs = 0.0;
+  for (int64_t r = 0; r < out; ++r) {
+    scales[r] = quantize_row(w + r * in, in, stride, row.data(), &err_sq, &ref_sq, &max_abs);
+    for (int64_t i = 0; i < in; ++i)
+      buf[models::i8_offset(r, i, stride)] = static_cast<uint8_t>(row[i]);
+  }
+  const uint32_t data_crc = models::crc32c(0, buf, n);
+  const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);
+  rep->int8 = true;
+  set_errors(rep, err_sq, ref_sq, max_abs);
+  rep->bytes = n + scales.size() * 4;
+  const auto sc = b.CreateVector(scales);
+  const auto name = b.CreateString(s.name);
+  const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
+  return fb::CreateTensor(b, name, fb::DType::I8, shape, stride, DataOffset(data), sc, data_crc,
+                          scales_crc, rep->max_abs_error, rep->rel_l2_error);
+}
+
+TensorOffset write_i4(flatbuffers::FlatBufferBuilder& b, const models::TensorSpec& s,
+                      const float* w, TensorReport* rep) {
+  const int64_t out = s.shape[0], in = s.shape[1], groups = models::i4_groups(in);
+  const uint32_t stride = models::i4_row_stride(in);
+  const size_t n = static_cast<size_t>(models::i4_data_bytes(out, stride));
+  // Padding channels keep zero scales (docs/format.md).
+  std::vector<float> scales(static_cast<size_t>(models::i4_scale_count(out, in)), 0.0f);
+  uint8_t* buf = nullptr;
+  b.ForceVectorAlignment(n, 1, kAlign);
+  const auto data = b.CreateUninitializedVector(n, 1, &buf);
+  std::memset(buf, 0, n);
+  std::vector<int8_t> row(static_cast<size_t>(in));
+  std::vector<float> row_scales(static_cast<size_t>(groups));
+  double err_sq = 0.0, ref_sq = 0.0, max_abs = 0.0;
+  for (int64_t r = 0; r < out; ++r) {
+    quantize_row_i4(w + r * in, in, row.data(), row_scales.data(), &err_sq, &ref_sq, &max_abs);
+    for (int64_t i = 0; i < in; ++i) models::i4_store(buf, r, i, stride, row[i]);
+    for (int64_t g = 0; g < groups; ++g)
+      scales[models::i4_scale_index(r, g, groups)] = row_scales[g];
+  }
+  const uint32_t data_crc = models::crc32c(0, buf, n);
+  const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);
+  rep->int4 = true;
+  set_errors(rep, err_sq, ref_sq, max_abs);
+  rep->bytes = n + scales.size() * 4;
+  const auto sc = b.CreateVector(scales);
+  const auto name = b.CreateString(s.name);
+  const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
+  return fb::CreateTensor(b, name, fb::DType::I4, shape, stride, DataOffset(data), sc, data_crc,
+                          scales_crc, rep->max_abs_error, rep->rel_l2_error);
+}
+
+TensorOffset write_f32(flatbuffers::FlatBufferBuilder& b, const models::TensorSpec& s,
+                       const float* w, TensorReport* rep) {
+  const size_t n = 4 * static_cast<size_t>(s.numel());
+  uint8_t* buf = nullptr;
+  b.ForceVectorAlignment(n, 1, kAlign);
+  const auto data = b.CreateUninitializedVector(n, 1, &buf);
+  std::memcpy(buf, w, n);  // little-endian hosts, as the format
+  const uint32_t data_crc = models::crc32c(0, buf, n);
+  rep->bytes = n;
+  const auto name = b.CreateString(s.name);
+  const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
+  return fb::CreateTensor(b, name, fb::DType::F32, shape, 0, DataOffset(data), 0, data_crc, 0, 0.0f,
+                          0.0f);
 }
 
 void check_embedding(const std::vector<float>& e, int dim, const std::string& what, bool unit) {
@@ -133,12 +230,14 @@ const char* to_string(Quantize q) {
       return "experts";
     case Quantize::kAll:
       return "all";
+    case Quantize::kExpertsInt4:
+      return "experts-int4";
   }
   return "?";
 }
 
 bool parse_quantize(const std::string& s, Quantize* out) {
-  for (Quantize q : {Quantize::kNone, Quantize::kExperts, Quantize::kAll})
+  for (Quantize q : {Quantize::kNone, Quantize::kExperts, Quantize::kAll, Quantize::kExpertsInt4})
     if (s == to_string(q)) return *out = q, true;
   return false;
 }
@@ -200,54 +299,16 @@ ConvertResult convert(const models::Checkpoint& ck, const ConvertOptions& o) {
     const float* w = ck.at(s.name).data();
     TensorReport rep;
     rep.name = s.name;
-    uint8_t* buf = nullptr;
-    flatbuffers::Offset<fb::Tensor> t;
-    if (quantized(s, o.quantize)) {
-      const int64_t out = s.shape[0], in = s.shape[1];
-      const uint32_t stride = models::i8_row_stride(in);
-      const size_t n = static_cast<size_t>(models::i8_data_bytes(out, stride));
-      std::vector<float> scales(static_cast<size_t>(out));
-      b.ForceVectorAlignment(n, 1, kAlign);
-      const auto data = b.CreateUninitializedVector(n, 1, &buf);
-      // Each row is quantised on its own, then scattered into the interleaved layout
-      // (models/int8_layout.h); padding channels and inputs stay zero.
-      std::memset(buf, 0, n);
-      std::vector<int8_t> row(stride);
-      double err_sq = 0.0, ref_sq = 0.0, max_abs = 0.0;
-      for (int64_t r = 0; r < out; ++r) {
-        scales[r] = quantize_row(w + r * in, in, stride, row.data(), &err_sq, &ref_sq, &max_abs);
-        for (int64_t i = 0; i < in; ++i)
-          buf[models::i8_offset(r, i, stride)] = static_cast<uint8_t>(row[i]);
-      }
-      // `buf` is only valid until the builder's next write.
-      const uint32_t data_crc = models::crc32c(0, buf, n);
-      const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);
-      rep.int8 = true;
-      rep.max_abs_error = static_cast<float>(max_abs);
-      rep.rel_l2_error = ref_sq > 0.0 ? static_cast<float>(std::sqrt(err_sq / ref_sq)) : 0.0f;
-      rep.bytes = n + scales.size() * 4;
-      const auto sc = b.CreateVector(scales);
-      const auto name = b.CreateString(s.name);
-      const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
-      t = fb::CreateTensor(b, name, fb::DType::I8, shape, stride,
-                           flatbuffers::Offset<flatbuffers::Vector<uint8_t>>(data), sc, data_crc,
-                           scales_crc, rep.max_abs_error, rep.rel_l2_error);
+    const fb::DType dt = dtype_of(s, o.quantize);
+    const TensorOffset t = dt == fb::DType::I8   ? write_i8(b, s, w, &rep)
+                           : dt == fb::DType::I4 ? write_i4(b, s, w, &rep)
+                                                 : write_f32(b, s, w, &rep);
+    if (rep.int8 || rep.int4) {
       ++sum.tensors_quantized;
+      sum.tensors_int4 += rep.int4;
       sum.max_abs_error = std::max(sum.max_abs_error, rep.max_abs_error);
       sum.max_rel_l2_error = std::max(sum.max_rel_l2_error, rep.rel_l2_error);
       rel_sum += rep.rel_l2_error;
-    } else {
-      const size_t n = 4 * static_cast<size_t>(s.numel());
-      b.ForceVectorAlignment(n, 1, kAlign);
-      const auto data = b.CreateUninitializedVector(n, 1, &buf);
-      std::memcpy(buf, w, n);  // little-endian hosts, as the format
-      const uint32_t data_crc = models::crc32c(0, buf, n);
-      rep.bytes = n;
-      const auto name = b.CreateString(s.name);
-      const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
-      t = fb::CreateTensor(b, name, fb::DType::F32, shape, 0,
-                           flatbuffers::Offset<flatbuffers::Vector<uint8_t>>(data), 0, data_crc, 0,
-                           0.0f, 0.0f);
     }
     tensors.push_back(t);
     sum.f32_bytes += 4 * static_cast<uint64_t>(s.numel());
@@ -276,14 +337,23 @@ ConvertResult convert(const models::Checkpoint& ck, const ConvertOptions& o) {
       b.CreateString(o.tool_version.empty() ? SMODP_TOOL_VERSION : o.tool_version),
       b.CreateString(o.created_utc.empty() ? utc_now() : o.created_utc),
       b.CreateString(to_string(o.quantize)));
-  const auto quant =
-      fb::CreateQuantSummary(b, sum.tensors_quantized, sum.max_abs_error, sum.max_rel_l2_error,
-                             sum.mean_rel_l2_error, sum.f32_bytes, sum.file_weight_bytes);
+  // In the order CreateQuantSummary adds them; tensors_int4 only when there are int4 tensors,
+  // so float32 and int8 files stay byte for byte what earlier converters wrote.
+  fb::QuantSummaryBuilder qb(b);
+  qb.add_file_weight_bytes(sum.file_weight_bytes);
+  qb.add_f32_bytes(sum.f32_bytes);
+  if (sum.tensors_int4 > 0) qb.add_tensors_int4(sum.tensors_int4);
+  qb.add_mean_rel_l2_error(sum.mean_rel_l2_error);
+  qb.add_max_rel_l2_error(sum.max_rel_l2_error);
+  qb.add_max_abs_error(sum.max_abs_error);
+  qb.add_tensors_quantized(sum.tensors_quantized);
+  const auto quant = qb.Finish();
   const auto plan_off = write_plan(b, plan);
   const auto config = write_config(b, cfg);
 
   fb::ModelBuilder mb(b);
-  mb.add_format_version(runtime::kFormatVersion);
+  // The lowest version that holds the file's dtypes: only int4 needs 3 (runtime/model.h).
+  mb.add_format_version(sum.tensors_int4 > 0 ? 3u : runtime::kMinFormatVersion);
   mb.add_config(config);
   mb.add_plan(plan_off);
   mb.add_tensors(tensor_vec);

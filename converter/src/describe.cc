@@ -16,23 +16,40 @@ using nlohmann::json;
 struct Bytes {
   int tensors = 0;
   int64_t parameters = 0;
-  uint64_t int8_data = 0, scales = 0, f32 = 0;
-  uint64_t total() const { return int8_data + scales + f32; }
+  uint64_t int8_data = 0, int4_data = 0, scales = 0, f32 = 0;
+  uint64_t total() const { return int8_data + int4_data + scales + f32; }
   json to_json() const {
-    return {{"tensors", tensors},           {"parameters", parameters}, {"bytes", total()},
-            {"int8_data_bytes", int8_data}, {"scale_bytes", scales},    {"f32_bytes", f32}};
+    return {{"tensors", tensors},
+            {"parameters", parameters},
+            {"bytes", total()},
+            {"int8_data_bytes", int8_data},
+            {"int4_data_bytes", int4_data},
+            {"scale_bytes", scales},
+            {"f32_bytes", f32}};
   }
   void add(const runtime::TensorRef& t, int64_t numel) {
     ++tensors;
     parameters += numel;
-    if (t.type == runtime::TensorType::kI8) {
+    scales += 4 * static_cast<uint64_t>(t.scale_count());
+    if (t.type == runtime::TensorType::kI8)
       int8_data += t.data_bytes;
-      scales += 4 * static_cast<uint64_t>(t.shape[0]);
-    } else {
+    else if (t.type == runtime::TensorType::kI4)
+      int4_data += t.data_bytes;
+    else
       f32 += t.data_bytes;
-    }
   }
 };
+
+const char* dtype_name(runtime::TensorType t) {
+  switch (t) {
+    case runtime::TensorType::kI8:
+      return "int8";
+    case runtime::TensorType::kI4:
+      return "int4";
+    default:
+      return "f32";
+  }
+}
 
 std::string str(const flatbuffers::String* s) {
   return s ? s->str() : std::string();
@@ -75,15 +92,15 @@ json describe_model(const runtime::ModelView& m, const DescribeOptions& opts) {
     if (s.is_expert()) experts[{s.layer, s.expert}].add(t, s.numel());
     if (opts.tensors) {
       json e = {{"name", t.name},
-                {"dtype", t.type == runtime::TensorType::kI8 ? "int8" : "f32"},
+                {"dtype", dtype_name(t.type)},
                 {"shape", std::vector<int64_t>(s.shape, s.shape + s.rank)},
                 {"role", models::to_string(s.role)},
                 {"module", models::to_string(s.module)},
-                {"bytes", t.data_bytes + (t.scales ? 4 * t.shape[0] : 0)},
+                {"bytes", t.data_bytes + 4 * t.scale_count()},
                 // Tells which tensors two model files share, e.g. frozen experts after a
                 // transfer: the same values give the same CRC.
                 {"data_crc32c", models::crc32c(0, t.data, t.data_bytes)}};
-      if (t.type == runtime::TensorType::kI8) {
+      if (t.quantized()) {
         e["row_stride"] = t.row_stride;
         e["max_abs_error"] = t.max_abs_error;
         e["rel_l2_error"] = t.rel_l2_error;
@@ -138,12 +155,11 @@ json describe_model(const runtime::ModelView& m, const DescribeOptions& opts) {
   else
     r["provenance"] = nullptr;
   if (const auto* q = fm->quant())
-    r["quantization"] = {{"tensors_quantized", q->tensors_quantized()},
-                         {"max_abs_error", q->max_abs_error()},
-                         {"max_rel_l2_error", q->max_rel_l2_error()},
-                         {"mean_rel_l2_error", q->mean_rel_l2_error()},
-                         {"f32_bytes", q->f32_bytes()},
-                         {"file_weight_bytes", q->file_weight_bytes()}};
+    r["quantization"] = {
+        {"tensors_quantized", q->tensors_quantized()}, {"tensors_int4", q->tensors_int4()},
+        {"max_abs_error", q->max_abs_error()},         {"max_rel_l2_error", q->max_rel_l2_error()},
+        {"mean_rel_l2_error", q->mean_rel_l2_error()}, {"f32_bytes", q->f32_bytes()},
+        {"file_weight_bytes", q->file_weight_bytes()}};
   else
     r["quantization"] = nullptr;
   char crc[16];
@@ -177,23 +193,33 @@ std::string describe_text(const json& r) {
       r["file_bytes"].get<unsigned long long>(), human(r["weight_bytes"].get<uint64_t>()).c_str());
   add("checksums    %s (file CRC-32C %s)\n", r["checksums"].get<std::string>().c_str(),
       r["file_crc"].get<std::string>().c_str());
-  add("\n%-20s %8s %13s %12s %12s %12s\n", "module", "tensors", "parameters", "int8 data", "scales",
-      "f32 data");
+  // The int4 column only for files that have int4 tensors: int8 files print as they always did.
+  const bool int4 = r["weights"]["int4_data_bytes"].get<uint64_t>() > 0;
+  auto quant_columns = [&](const json& e) {
+    std::string c = human(e["int8_data_bytes"].get<uint64_t>());
+    c.insert(0, c.size() < 12 ? 12 - c.size() : 0, ' ');
+    if (int4) {
+      std::string c4 = human(e["int4_data_bytes"].get<uint64_t>());
+      c += " " + std::string(c4.size() < 12 ? 12 - c4.size() : 0, ' ') + c4;
+    }
+    return c;
+  };
+  const std::string int4_head = int4 ? "    int4 data" : "";
+  add("\n%-20s %8s %13s %12s%s %12s %12s\n", "module", "tensors", "parameters", "int8 data",
+      int4_head.c_str(), "scales", "f32 data");
   for (const auto& m : r["modules"])
-    add("%-20s %8d %13lld %12s %12s %12s\n", m["module"].get<std::string>().c_str(),
-        m["tensors"].get<int>(), m["parameters"].get<long long>(),
-        human(m["int8_data_bytes"].get<uint64_t>()).c_str(),
+    add("%-20s %8d %13lld %s %12s %12s\n", m["module"].get<std::string>().c_str(),
+        m["tensors"].get<int>(), m["parameters"].get<long long>(), quant_columns(m).c_str(),
         human(m["scale_bytes"].get<uint64_t>()).c_str(),
         human(m["f32_bytes"].get<uint64_t>()).c_str());
   if (!r["experts"].empty()) {
-    add("\n%-14s %13s %12s %12s %12s\n", "layer/expert", "parameters", "int8 data", "scales",
-        "f32 data");
+    add("\n%-14s %13s %12s%s %12s %12s\n", "layer/expert", "parameters", "int8 data",
+        int4_head.c_str(), "scales", "f32 data");
     for (const auto& e : r["experts"]) {
       char key[32];
       std::snprintf(key, sizeof(key), "%d/%d", e["layer"].get<int>(), e["expert"].get<int>());
-      add("%-14s %13lld %12s %12s %12s\n", key, e["parameters"].get<long long>(),
-          human(e["int8_data_bytes"].get<uint64_t>()).c_str(),
-          human(e["scale_bytes"].get<uint64_t>()).c_str(),
+      add("%-14s %13lld %s %12s %12s\n", key, e["parameters"].get<long long>(),
+          quant_columns(e).c_str(), human(e["scale_bytes"].get<uint64_t>()).c_str(),
           human(e["f32_bytes"].get<uint64_t>()).c_str());
     }
   }
@@ -219,11 +245,15 @@ std::string describe_text(const json& r) {
   }
   if (!r["quantization"].is_null()) {
     const json& q = r["quantization"];
-    add("quantization %d int8 tensors, max abs error %.3g, rel L2 error max %.3g mean %.3g, "
+    const int n4 = q["tensors_int4"].get<int>(), n8 = q["tensors_quantized"].get<int>() - n4;
+    std::string counts = n8 > 0 || n4 == 0 ? std::to_string(n8) + " int8" : "";
+    if (n4 > 0) counts += (counts.empty() ? "" : " and ") + std::to_string(n4) + " int4";
+    counts += " tensors";
+    if (n4 > 0) counts += " (int4: a scale per 32 inputs)";
+    add("quantization %s, max abs error %.3g, rel L2 error max %.3g mean %.3g, "
         "weights %s as f32 -> %s in the file\n",
-        q["tensors_quantized"].get<int>(), q["max_abs_error"].get<double>(),
-        q["max_rel_l2_error"].get<double>(), q["mean_rel_l2_error"].get<double>(),
-        human(q["f32_bytes"].get<uint64_t>()).c_str(),
+        counts.c_str(), q["max_abs_error"].get<double>(), q["max_rel_l2_error"].get<double>(),
+        q["mean_rel_l2_error"].get<double>(), human(q["f32_bytes"].get<uint64_t>()).c_str(),
         human(q["file_weight_bytes"].get<uint64_t>()).c_str());
   }
   if (r.contains("tensors")) {

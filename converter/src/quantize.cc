@@ -26,6 +26,27 @@ float quantize_row(const float* w, int64_t in, uint32_t row_stride, int8_t* q_ro
   return scale;
 }
 
+void quantize_row_i4(const float* w, int64_t in, int8_t* q, float* scales, double* err_sq,
+                     double* ref_sq, double* max_abs) {
+  for (int64_t g0 = 0; g0 < in; g0 += 32) {
+    const int64_t g1 = std::min(in, g0 + 32);
+    float amax = 0.0f;
+    for (int64_t j = g0; j < g1; ++j) amax = std::max(amax, std::fabs(w[j]));
+    const float scale = amax > 0.0f ? amax / 7.0f : 1.0f;
+    scales[g0 / 32] = scale;
+    const double inv = 1.0 / static_cast<double>(scale);
+    for (int64_t j = g0; j < g1; ++j) {
+      double v = std::nearbyint(static_cast<double>(w[j]) * inv);
+      v = std::min(7.0, std::max(-7.0, v));
+      q[j] = static_cast<int8_t>(v);
+      const double e = static_cast<double>(w[j]) - static_cast<double>(scale) * v;
+      *err_sq += e * e;
+      *ref_sq += static_cast<double>(w[j]) * w[j];
+      *max_abs = std::max(*max_abs, std::fabs(e));
+    }
+  }
+}
+
 QuantizedMatrix quantize_rows(const float* w, int64_t out, int64_t in) {
   QuantizedMatrix m;
   m.out = out;

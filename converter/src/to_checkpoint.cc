@@ -2,10 +2,22 @@
 
 #include <nlohmann/json.hpp>
 
+#include "smodp/models/int4_layout.h"
 #include "smodp/models/int8_layout.h"
 
 namespace smodp::converter {
 namespace {
+
+// int4: each weight times its (channel, group) scale, as the runtime's kernel applies it.
+std::vector<float> dequantize_i4(const runtime::TensorRef& t) {
+  const int64_t out = t.shape[0], in = t.shape[1], groups = models::i4_groups(in);
+  std::vector<float> w(static_cast<size_t>(out * in));
+  for (int64_t o = 0; o < out; ++o)
+    for (int64_t i = 0; i < in; ++i)
+      w[o * in + i] = t.scales[models::i4_scale_index(o, i / models::kI4Group, groups)] *
+                      static_cast<float>(models::i4_value(t.data, o, i, t.row_stride));
+  return w;
+}
 
 std::vector<float> dequantize(const runtime::TensorRef& t) {
   const int64_t out = t.shape[0];
@@ -32,6 +44,8 @@ models::Checkpoint checkpoint_from_model(const runtime::ModelView& view) {
     const runtime::TensorRef t = view.tensor(i);
     if (t.type == runtime::TensorType::kI8) {
       ck.tensors[t.name] = dequantize(t);
+    } else if (t.type == runtime::TensorType::kI4) {
+      ck.tensors[t.name] = dequantize_i4(t);
     } else {
       const size_t n = t.data_bytes / sizeof(float);
       ck.tensors[t.name] = std::vector<float>(t.f32(), t.f32() + n);

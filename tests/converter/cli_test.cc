@@ -177,6 +177,53 @@ TEST_F(Cli, ConvertStoresTheActionsExecutedPerChunk) {
 // A .smodp written back as a checkpoint: float32 tensors bit for bit, int8 tensors as
 // scale * q, and converting that checkpoint again reproduces the model (same int8 values, the
 // same scales to within rounding of scale * 127 / 127), with its task and skill tables.
+TEST_F(Cli, ExpertsInt4ConvertVerifyInspectAndBack) {
+  const std::string model = dir_ + "/tiny4.smodp";
+  const auto c = run("convert " + dir_ + "/tiny.safetensors -o " + model + " -q experts-int4");
+  ASSERT_EQ(c.status, 0) << c.out;
+  EXPECT_NE(c.out.find("quantization: 16 int4 tensors"), std::string::npos) << c.out;
+  const auto v = run("verify " + model);
+  EXPECT_EQ(v.status, 0) << v.out;
+  EXPECT_NE(v.out.find("quantization: 0 int8 and 16 int4 tensors, max abs error"),
+            std::string::npos)
+      << v.out;
+  const auto i = run("inspect --json --tensors " + model);
+  ASSERT_EQ(i.status, 0) << i.out;
+  const auto r = nlohmann::json::parse(i.out);
+  EXPECT_EQ(r["format_version"], 3);
+  EXPECT_EQ(r["provenance"]["quantize"], "experts-int4");
+  EXPECT_EQ(r["quantization"]["tensors_int4"], 16);
+  EXPECT_GT(r["quantization"]["max_rel_l2_error"].get<double>(), 0.0);
+  int int4 = 0;
+  for (const auto& t : r["tensors"]) {
+    if (t["dtype"] != "int4") continue;
+    ++int4;
+    EXPECT_EQ(t["module"], "experts");
+    EXPECT_GT(t["rel_l2_error"].get<double>(), 0.0);
+  }
+  EXPECT_EQ(int4, 16);
+  const auto text = run("inspect " + model);
+  EXPECT_NE(text.out.find("16 int4 tensors (int4: a scale per 32 inputs)"), std::string::npos)
+      << text.out;
+
+  // Back to a checkpoint and to int4 again: the same nibbles (the dequantised values quantise
+  // to themselves) and scales within rounding.
+  const std::string again = dir_ + "/tiny4_again.smodp";
+  ASSERT_EQ(run("convert " + model + " -o " + dir_ + "/tiny4.safetensors").status, 0);
+  ASSERT_EQ(run("convert " + dir_ + "/tiny4.safetensors -o " + again + " -q experts-int4").status,
+            0);
+  runtime::ModelFile a, z;
+  ASSERT_TRUE(runtime::ModelFile::open(model.c_str(), &a).ok());
+  ASSERT_TRUE(runtime::ModelFile::open(again.c_str(), &z).ok());
+  for (int k = 0; k < a.view().tensor_count(); ++k) {
+    const auto x = a.view().tensor(k), y = z.view().tensor(k);
+    ASSERT_EQ(x.type, y.type) << x.name;
+    EXPECT_EQ(std::memcmp(x.data, y.data, x.data_bytes), 0) << x.name;
+    for (size_t j = 0; j < x.scale_count(); ++j)
+      EXPECT_NEAR(y.scales[j], x.scales[j], 2e-7f * x.scales[j]) << x.name << " scale " << j;
+  }
+}
+
 TEST_F(Cli, ModelBackToCheckpointAndAgain) {
   const std::string tables = " --tasks " + dir_ + "/tasks.json --skills " + dir_ + "/skills.json";
   ASSERT_EQ(

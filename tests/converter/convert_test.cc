@@ -95,6 +95,96 @@ TEST(Convert, RoundTripAll) {
   check_round_trip(tiny_checkpoint(), Quantize::kAll);
 }
 
+// experts-int4: the experts' linear weights int4 within half a group step, everything else
+// float32 bit for bit; nibbles and scales checked against the documented layout itself.
+void check_int4_round_trip(const models::Checkpoint& ck) {
+  ConvertOptions o;
+  o.quantize = Quantize::kExpertsInt4;
+  const auto res = converter::convert(ck, o);
+  runtime::ModelView v;
+  const auto st = runtime::load_model(res.data(), res.size(), &v);
+  ASSERT_TRUE(st.ok()) << st.message;
+  EXPECT_EQ(v.flatbuffer()->format_version(), 3u);
+  EXPECT_EQ(v.flatbuffer()->provenance()->quantize()->str(), "experts-int4");
+  const auto specs = models::tensor_list(ck.config);
+  int n_int4 = 0;
+  for (size_t i = 0; i < specs.size(); ++i) {
+    const auto& s = specs[i];
+    const auto t = v.tensor(static_cast<int>(i));
+    const auto& w = ck.at(s.name);
+    if (!(s.is_linear() && s.is_expert())) {
+      ASSERT_EQ(t.type, runtime::TensorType::kF32) << s.name;
+      EXPECT_EQ(std::memcmp(t.data, w.data(), t.data_bytes), 0) << s.name << " not bit-equal";
+      continue;
+    }
+    ++n_int4;
+    ASSERT_EQ(t.type, runtime::TensorType::kI4) << s.name;
+    const int64_t out = s.shape[0], in = s.shape[1], groups = (in + 31) / 32;
+    const int64_t channels = (out + 15) / 16 * 16;
+    ASSERT_EQ(t.row_stride, static_cast<uint32_t>(16 * groups));
+    ASSERT_EQ(t.data_bytes, static_cast<size_t>(channels) * t.row_stride);
+    auto q = [&](int64_t o, int64_t j) {
+      const uint8_t b = t.data[o / 16 * 16 * t.row_stride + j / 8 * 64 + o % 16 * 4 + j % 4];
+      const int nib = (j / 4) % 2 ? b >> 4 : b & 15;
+      return nib >= 8 ? nib - 16 : nib;
+    };
+    auto scale = [&](int64_t o, int64_t g) {
+      return t.scales[o / 16 * 16 * groups + g * 16 + o % 16];
+    };
+    double max_err = 0.0;
+    for (int64_t r = 0; r < channels; ++r)
+      for (int64_t j = 0; j < 32 * groups; ++j) {
+        if (r >= out || j >= in) {
+          ASSERT_EQ(q(r, j), 0) << s.name << " padding " << r << " " << j;
+          if (r >= out) {
+            ASSERT_EQ(scale(r, j / 32), 0.0f);
+          }
+          continue;
+        }
+        const float sc = scale(r, j / 32);
+        ASSERT_GT(sc, 0.0f);
+        ASSERT_GE(q(r, j), -7);
+        const double err = std::fabs(w[r * in + j] - static_cast<double>(sc) * q(r, j));
+        max_err = std::max(max_err, err);
+        ASSERT_LE(err, 0.5 * sc * (1.0 + 1e-6)) << s.name << " row " << r << " col " << j;
+      }
+    EXPECT_NEAR(t.max_abs_error, max_err, 1e-7) << s.name;
+    // Uniform-like weights: about 1/sqrt(12) of a step of max/7 against an rms of max/sqrt(3).
+    EXPECT_GT(t.rel_l2_error, 0.02f) << s.name;
+    EXPECT_LT(t.rel_l2_error, 0.15f) << s.name;
+  }
+  EXPECT_EQ(res.summary.tensors_quantized, n_int4);
+  EXPECT_EQ(res.summary.tensors_int4, n_int4);
+  EXPECT_EQ(v.flatbuffer()->quant()->tensors_int4(), n_int4);
+  // The experts' bytes: about half of int8's plus a scale per 32 weights.
+  ConvertOptions o8;
+  const auto int8 = converter::convert(ck, o8);
+  EXPECT_LT(res.summary.file_weight_bytes, int8.summary.file_weight_bytes);
+}
+
+TEST(Convert, RoundTripExpertsInt4) {
+  check_int4_round_trip(tiny_checkpoint());
+  // Inputs that are not a multiple of 32 and outputs that are not a multiple of 16.
+  auto cfg = models::load_config("tiny");
+  cfg.expert_hidden = 40;
+  check_int4_round_trip(models::init_checkpoint(cfg, 5));
+}
+
+TEST(Convert, FilesWithoutInt4KeepFormatVersion2) {
+  // Version-2 runtimes read every file that has no int4 tensor: the converter writes 2 then.
+  for (Quantize q : {Quantize::kNone, Quantize::kExperts, Quantize::kAll}) {
+    ConvertOptions o;
+    o.quantize = q;
+    const auto res = converter::convert(tiny_checkpoint(), o);
+    runtime::ModelView v;
+    ASSERT_TRUE(runtime::load_model(res.data(), res.size(), &v).ok());
+    EXPECT_EQ(v.flatbuffer()->format_version(), 2u) << converter::to_string(q);
+    // The summary carries no int4 count at all, as before version 3.
+    EXPECT_FALSE(
+        flatbuffers::IsFieldPresent(v.flatbuffer()->quant(), fb::QuantSummary::VT_TENSORS_INT4));
+  }
+}
+
 TEST(Convert, DenseAndOtherConfigsRoundTrip) {
   auto cfg = models::load_config("tiny");
   cfg.routing = models::RoutingMode::kDense;

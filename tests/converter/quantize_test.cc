@@ -2,6 +2,7 @@
 
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "smodp/converter/convert.h"
 
@@ -41,6 +42,37 @@ TEST(Quantize, StrideRoundsUpToSixtyFour) {
   EXPECT_EQ(q.row_stride, 192u);
   EXPECT_EQ(q.q.size(), 3u * 192u);
   EXPECT_NEAR(q.rel_l2_error, 0.0f, 1e-6f);  // every value is the row max: exact
+}
+
+TEST(Quantize, Int4ScalesPerGroupOf32RoundHalfEvenAndStayInPlusMinus7) {
+  // 70 inputs: groups [0, 32), [32, 64) and [64, 70).
+  std::vector<float> w(70, 0.0f);
+  w[0] = 7.0f, w[1] = 0.5f, w[2] = 1.5f, w[3] = -2.5f, w[4] = -7.0f;  // scale 1
+  w[40] = -14.0f, w[41] = 3.0f;                                       // scale 2
+  w[69] = 0.25f;                                                      // scale 0.25 / 7
+  std::vector<int8_t> q(70, 99);
+  std::vector<float> scales(3);
+  double err_sq = 0, ref_sq = 0, max_abs = 0;
+  converter::quantize_row_i4(w.data(), 70, q.data(), scales.data(), &err_sq, &ref_sq, &max_abs);
+  EXPECT_EQ(scales[0], 1.0f);
+  EXPECT_EQ(scales[1], 2.0f);
+  EXPECT_FLOAT_EQ(scales[2], 0.25f / 7.0f);
+  EXPECT_EQ(q[0], 7);
+  EXPECT_EQ(q[1], 0);   // 0.5 -> 0
+  EXPECT_EQ(q[2], 2);   // 1.5 -> 2
+  EXPECT_EQ(q[3], -2);  // -2.5 -> -2
+  EXPECT_EQ(q[4], -7);
+  EXPECT_EQ(q[40], -7);
+  EXPECT_EQ(q[41], 2);  // 1.5 -> 2
+  EXPECT_EQ(q[69], 7);
+  for (int8_t v : q) EXPECT_GE(v, -7);
+  EXPECT_DOUBLE_EQ(max_abs, 1.0);  // w[41]: 3 - 2 * 2
+  EXPECT_GT(ref_sq, 0.0);
+  // An all-zero group keeps scale 1, as an all-zero int8 row does.
+  std::vector<float> z(32, 0.0f);
+  float zs = 0.0f;
+  converter::quantize_row_i4(z.data(), 32, q.data(), &zs, &err_sq, &ref_sq, &max_abs);
+  EXPECT_EQ(zs, 1.0f);
 }
 
 TEST(Sha256, KnownVectors) {

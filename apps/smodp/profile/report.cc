@@ -30,19 +30,21 @@ double cosine(const std::vector<double>& a, const std::vector<double>& b) {
 }
 
 struct Bytes {
-  uint64_t int8 = 0, scales = 0, f32 = 0;
-  uint64_t total() const { return int8 + scales + f32; }
+  uint64_t int8 = 0, int4 = 0, scales = 0, f32 = 0;
+  uint64_t total() const { return int8 + int4 + scales + f32; }
+  void add(const Bytes& b) { int8 += b.int8, int4 += b.int4, scales += b.scales, f32 += b.f32; }
 };
 
-// Bytes a tensor occupies in the file: its data vector and, for int8, its scales.
+// Bytes a tensor occupies in the file: its data vector and, for int8 and int4, its scales.
 Bytes tensor_bytes(const runtime::TensorRef& t) {
   Bytes b;
-  if (t.type == runtime::TensorType::kI8) {
+  b.scales = t.scale_count() * sizeof(float);
+  if (t.type == runtime::TensorType::kI8)
     b.int8 = t.data_bytes;
-    b.scales = static_cast<uint64_t>(t.shape[0]) * sizeof(float);
-  } else {
+  else if (t.type == runtime::TensorType::kI4)
+    b.int4 = t.data_bytes;
+  else
     b.f32 = t.data_bytes;
-  }
   return b;
 }
 
@@ -56,13 +58,14 @@ ordered_json memory_json(const Session& s, const std::vector<int64_t>& hw) {
   models::for_each_tensor(c, [&](const models::TensorSpec& spec) {
     const Bytes b = tensor_bytes(v.tensor(i++));
     Bytes& mb = modules[static_cast<int>(spec.module)];
-    mb.int8 += b.int8, mb.scales += b.scales, mb.f32 += b.f32;
+    mb.add(b);
   });
   uint64_t tensors = 0;
   ordered_json mods = ordered_json::array();
   for (const auto& [mod, b] : modules) {
     mods.push_back({{"module", models::to_string(static_cast<models::Module>(mod))},
                     {"int8_bytes", b.int8},
+                    {"int4_bytes", b.int4},
                     {"scale_bytes", b.scales},
                     {"f32_bytes", b.f32},
                     {"bytes", b.total()}});
@@ -170,7 +173,7 @@ ordered_json build_report(const Session& s, const std::vector<int64_t>& hw) {
     if (spec.is_expert()) {
       const Bytes b = tensor_bytes(v.tensor(ti));
       Bytes& x = eb[spec.layer * E + spec.expert];
-      x.int8 += b.int8, x.scales += b.scales, x.f32 += b.f32;
+      x.add(b);
       params[spec.layer * E + spec.expert] += spec.numel();
     }
     ++ti;
@@ -192,6 +195,7 @@ ordered_json build_report(const Session& s, const std::vector<int64_t>& hw) {
       x["expert"] = e;
       x["parameters"] = params[l * E + e];
       x["int8_bytes"] = b.int8;
+      x["int4_bytes"] = b.int4;
       x["scale_bytes"] = b.scales;
       x["f32_bytes"] = b.f32;
       x["weight_bytes"] = b.total();

@@ -39,14 +39,19 @@ int model_to_checkpoint(const std::string& input, const std::string& out) {
   const std::string tasks = ck.metadata.at("smodp.tasks"), skills = ck.metadata.at("smodp.skills");
   models::write_file_atomic(stem + ".tasks.json", tasks.data(), tasks.size());
   models::write_file_atomic(stem + ".skills.json", skills.data(), skills.size());
-  int int8 = 0;
-  for (int i = 0; i < model.view().tensor_count(); ++i)
+  int int8 = 0, int4 = 0;
+  for (int i = 0; i < model.view().tensor_count(); ++i) {
     int8 += model.view().tensor(i).type == runtime::TensorType::kI8;
+    int4 += model.view().tensor(i).type == runtime::TensorType::kI4;
+  }
+  const std::string dequantised =
+      int4 > 0 ? std::to_string(int8) + " int8 and " + std::to_string(int4) + " int4"
+               : std::to_string(int8) + " int8";
   std::printf(
-      "convert: wrote %s: config %s, %lld parameters as float32 (%d int8 tensors dequantised), "
+      "convert: wrote %s: config %s, %lld parameters as float32 (%s tensors dequantised), "
       "n_exec %d; task and skill tables in %s.tasks.json, %s.skills.json\n",
-      out.c_str(), ck.config.name, static_cast<long long>(models::parameter_count(ck.config)), int8,
-      ck.config.n_exec, stem.c_str(), stem.c_str());
+      out.c_str(), ck.config.name, static_cast<long long>(models::parameter_count(ck.config)),
+      dequantised.c_str(), ck.config.n_exec, stem.c_str(), stem.c_str());
   return 0;
 }
 
@@ -54,10 +59,10 @@ int model_to_checkpoint(const std::string& input, const std::string& out) {
 
 int run_convert(int argc, char** argv) {
   CLI::App app{
-      "Convert a checkpoint (safetensors) into a .smodp model file: int8 weights, "
+      "Convert a checkpoint (safetensors) into a .smodp model file: int8 (or int4) weights, "
       "64-byte aligned tensors, the runtime's memory plan, task and skill tables, "
       "checksums and provenance. The result is verified by loading it. Given a .smodp "
-      "file instead, writes it back as a float32 checkpoint (int8 weights dequantised, "
+      "file instead, writes it back as a float32 checkpoint (int8 and int4 weights dequantised, "
       "exactly as the runtime uses them) with its task and skill tables, to train on from "
       "a deployed model.",
       "smodp convert"};
@@ -69,8 +74,10 @@ int run_convert(int argc, char** argv) {
   app.add_option("-o,--out", out,
                  "output model file (.smodp); a .safetensors checkpoint for a .smodp input")
       ->required();
-  app.add_option("--quantize,-q", quantize, "int8 weights: experts (default), all linear, none")
-      ->check(CLI::IsMember({"none", "experts", "all"}))
+  app.add_option("--quantize,-q", quantize,
+                 "int8 weights: experts (default), all linear, none; experts-int4: the experts' "
+                 "weights int4 with a scale per 32 inputs, everything else as with experts")
+      ->check(CLI::IsMember({"none", "experts", "all", "experts-int4"}))
       ->capture_default_str();
   app.add_option("--tasks", tasks_path,
                  "JSON list of {name, instruction, embedding?}: the model's task table");
@@ -137,11 +144,13 @@ int run_convert(int argc, char** argv) {
         out.c_str(), res.size(), s.f32_bytes / 1048576.0, s.file_weight_bytes / 1048576.0,
         100.0 * s.file_weight_bytes / (s.f32_bytes ? s.f32_bytes : 1),
         static_cast<unsigned long long>(arena), res.file_crc, secs);
+    const std::string counts = s.tensors_int4 > 0 ? std::to_string(s.tensors_int4) + " int4"
+                                                  : std::to_string(s.tensors_quantized) + " int8";
     std::printf(
-        "quantization: %d int8 tensors, max abs error %.4g, relative L2 error max %.4g mean "
+        "quantization: %s tensors, max abs error %.4g, relative L2 error max %.4g mean "
         "%.4g; %zu tasks, %zu skills; verified by loading\n",
-        s.tensors_quantized, s.max_abs_error, s.max_rel_l2_error, s.mean_rel_l2_error,
-        opts.tasks.size(), opts.skills.size());
+        counts.c_str(), s.max_abs_error, s.max_rel_l2_error, s.mean_rel_l2_error, opts.tasks.size(),
+        opts.skills.size());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "smodp convert: error: %s\n", e.what());
     return 1;

@@ -1,4 +1,5 @@
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 
 #include "smodp/runtime/model_file.h"
@@ -26,6 +27,22 @@ int run_verify(int argc, char** argv) {
                 path.c_str(), view.config().name, view.tensor_count(), view.file_bytes(),
                 static_cast<unsigned long long>(view.arena_bytes()));
   }
+  // The quantisation report the converter stored with each tensor.
+  int n8 = 0, n4 = 0;
+  double max_abs = 0.0, max_rel = 0.0, sum_rel = 0.0;
+  for (int i = 0; i < view.tensor_count(); ++i) {
+    const runtime::TensorRef t = view.tensor(i);
+    if (!t.quantized()) continue;
+    (t.type == runtime::TensorType::kI4 ? n4 : n8) += 1;
+    max_abs = std::max(max_abs, static_cast<double>(t.max_abs_error));
+    max_rel = std::max(max_rel, static_cast<double>(t.rel_l2_error));
+    sum_rel += t.rel_l2_error;
+  }
+  if (n8 + n4 > 0)
+    std::printf(
+        "quantization: %d int8 and %d int4 tensors, max abs error %.4g, relative L2 error max "
+        "%.4g mean %.4g\n",
+        n8, n4, max_abs, max_rel, sum_rel / (n8 + n4));
   return 0;
 }
 

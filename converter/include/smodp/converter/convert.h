@@ -18,8 +18,10 @@ struct ConvertError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// Which linear weights become int8: none, the experts' (TensorSpec::is_expert), or all.
-enum class Quantize : uint8_t { kNone = 0, kExperts = 1, kAll = 2 };
+// Which linear weights become int8: none, the experts' (TensorSpec::is_expert), or all;
+// kExpertsInt4 makes the experts' int4 (a scale per group of 32 inputs) and nothing else
+// quantised, as kExperts does with int8.
+enum class Quantize : uint8_t { kNone = 0, kExperts = 1, kAll = 2, kExpertsInt4 = 3 };
 const char* to_string(Quantize q);
 bool parse_quantize(const std::string& s, Quantize* out);
 
@@ -68,16 +70,25 @@ QuantizedMatrix quantize_rows(const float* w, int64_t out, int64_t in);
 float quantize_row(const float* w, int64_t in, uint32_t row_stride, int8_t* q_row, double* err_sq,
                    double* ref_sq, double* max_abs);
 
+// int4 symmetric quantisation of one row of `in` weights, a scale per group of 32 inputs:
+// scale_g = max|w_g| / 7 (1 for an all-zero group), q = round-half-even(w / scale_g) clamped
+// to [-7, 7], in double precision. Writes q[0, in) and scales[0, ceil(in / 32)); accumulates
+// the squared error, |w|^2 and the max abs error as quantize_row does.
+void quantize_row_i4(const float* w, int64_t in, int8_t* q, float* scales, double* err_sq,
+                     double* ref_sq, double* max_abs);
+
 struct TensorReport {
   std::string name;
-  bool int8 = false;
+  bool int8 = false;   // stored as int8
+  bool int4 = false;   // stored as int4
   uint64_t bytes = 0;  // data + scales in the file
   float max_abs_error = 0.0f;
   float rel_l2_error = 0.0f;
 };
 
 struct QuantSummary {
-  int tensors_quantized = 0;
+  int tensors_quantized = 0;  // int8 and int4
+  int tensors_int4 = 0;
   float max_abs_error = 0.0f;
   float max_rel_l2_error = 0.0f;
   float mean_rel_l2_error = 0.0f;
