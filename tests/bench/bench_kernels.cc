@@ -1,5 +1,5 @@
-// Kernel micro-benchmarks: linear_i8 per path and linear_f32 on the paper's expert shapes,
-// plus the machine floor (read bandwidth, int8 MAC rate) measured in the same run.
+// Kernel micro-benchmarks: linear_i8 and linear_i4 per path and linear_f32 on the paper's expert
+// shapes, plus the machine floor (read bandwidth, int8 MAC rate) measured in the same run.
 //
 // "warm" runs keep one weight matrix, which then sits in the last-level cache after the first
 // call; "cold" runs cycle through copies totalling 256 MiB so every call streams its weights
@@ -77,6 +77,36 @@ void bm_linear_i8(benchmark::State& state, KernelPath path, Shape s, bool cold) 
     if (++c == copies) c = 0;
   }
   set_counters(state, s, wbytes + 4 * size_t(s.out), a.size() + 4 * size_t(s.rows));
+}
+
+// int4 weights with a scale per 32 inputs (models/int4_layout.h): half the int8 bytes plus the
+// scales. Random bytes are valid nibbles except -8, which the kernels never see in a file but
+// compute with the same cost.
+void bm_linear_i4(benchmark::State& state, KernelPath path, Shape s, bool cold) {
+  if (!kernel_path_supported(path)) {
+    state.SkipWithError("path not supported on this CPU");
+    return;
+  }
+  std::mt19937 rng(1);
+  std::uniform_int_distribution<int> d(0, 255), da(-127, 127);
+  const int groups = (s.in + 31) / 32, stride = 16 * groups, channels = (s.out + 15) / 16 * 16;
+  const size_t wbytes = size_t(channels) * stride, nscales = size_t(channels) * groups;
+  const int copies = copies_for(wbytes + 4 * nscales, cold);
+  std::vector<uint8_t> w(wbytes * copies);
+  std::vector<float> sw(nscales * copies, 0.001f);
+  std::vector<int8_t> a(size_t(s.rows) * ((s.in + 63) & ~63));
+  for (auto& v : w) v = uint8_t(d(rng));
+  for (auto& v : a) v = int8_t(da(rng));
+  std::vector<float> sa(s.rows, 0.01f), bias(s.out, 0.5f), y(size_t(s.rows) * s.out);
+  int c = 0;
+  for (auto _ : state) {
+    linear_i4(path, a.data(), sa.data(), s.rows, (s.in + 63) & ~63, w.data() + wbytes * c,
+              sw.data() + nscales * c, stride, s.in, s.out, bias.data(), y.data(), s.out, false);
+    benchmark::DoNotOptimize(y.data());
+    benchmark::ClobberMemory();
+    if (++c == copies) c = 0;
+  }
+  set_counters(state, s, wbytes + 4 * nscales, a.size() + 4 * size_t(s.rows));
 }
 
 void bm_linear_f32(benchmark::State& state, KernelPath path, Shape s, bool cold) {
@@ -157,6 +187,12 @@ int register_all() {
         if (!kernel_path_supported(p)) continue;
         benchmark::RegisterBenchmark(("linear_i8/" + std::string(to_string(p)) + tail).c_str(),
                                      bm_linear_i8, p, s, cold)
+            ->Unit(benchmark::kMicrosecond);
+      }
+      for (KernelPath p : kI8Paths) {
+        if (!kernel_path_supported(p)) continue;
+        benchmark::RegisterBenchmark(("linear_i4/" + std::string(to_string(p)) + tail).c_str(),
+                                     bm_linear_i4, p, s, cold)
             ->Unit(benchmark::kMicrosecond);
       }
       // float32: the portable code and each SIMD path (AVX-512 is the VNNI path's).

@@ -129,8 +129,12 @@ void linear_i4(KernelPath path, const int8_t* qa, const float* sa, int rows, int
       return linear_i4_avx512vnni(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y,
                                   y_stride, accumulate);
 #endif
+#if defined(__aarch64__)
+    case KernelPath::kNeonDot:
+      return linear_i4_neondot(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y, y_stride,
+                               accumulate);
+#endif
     default:
-      // aarch64 included: no NEON int4 path yet, the scalar twin runs there.
       return linear_i4_scalar(qa, sa, rows, qa_stride, w, sw, w_stride, in, out, bias, y, y_stride,
                               accumulate);
   }

@@ -153,6 +153,9 @@ void linear_f32_avx512(const float* x, int rows, int x_stride, const float* w, i
 void linear_i8_neondot(const int8_t* qa, const float* sa, int rows, int qa_stride, const int8_t* w,
                        const float* sw, int w_stride, int in, int out, const float* bias, float* y,
                        int y_stride, bool accumulate);
+void linear_i4_neondot(const int8_t* qa, const float* sa, int rows, int qa_stride, const uint8_t* w,
+                       const float* sw, int w_stride, int in, int out, const float* bias, float* y,
+                       int y_stride, bool accumulate);
 void linear_f32_neon(const float* x, int rows, int x_stride, const float* w, int in, int out,
                      const float* bias, float* y, int y_stride, bool accumulate);
 #endif
