@@ -26,8 +26,22 @@ std::vector<uint8_t> tiny_file() {
   return testing::build_test_model(testing::tiny_config(), o);
 }
 
-TEST(Corruption, EveryTruncationIsRejected) {
-  const auto file = tiny_file();
+// int4 experts with padding channels and padding inputs (expert_hidden 40), format version 3.
+std::vector<uint8_t> tiny_int4_file() {
+  testing::TestModelOptions o;
+  o.int4_experts = true;
+  auto cfg = testing::tiny_config();
+  cfg.expert_hidden = 40;
+  return testing::build_test_model(cfg, o);
+}
+
+class Corruption : public ::testing::TestWithParam<bool> {
+ protected:
+  std::vector<uint8_t> file() const { return GetParam() ? tiny_int4_file() : tiny_file(); }
+};
+
+TEST_P(Corruption, EveryTruncationIsRejected) {
+  const auto file = this->file();
   ASSERT_TRUE(load(file.data(), file.size(), true).ok());
   std::vector<size_t> lengths;
   for (size_t n = 0; n < 4096 && n < file.size(); ++n) lengths.push_back(n);
@@ -48,8 +62,8 @@ TEST(Corruption, EveryTruncationIsRejected) {
   }
 }
 
-TEST(Corruption, EveryFlippedByteIsRejected) {
-  auto file = tiny_file();
+TEST_P(Corruption, EveryFlippedByteIsRejected) {
+  auto file = this->file();
   std::vector<size_t> positions;
   for (size_t i = 0; i < 1024; ++i) positions.push_back(i);
   for (size_t i = 1024; i < file.size(); i += 509) positions.push_back(i);
@@ -82,7 +96,10 @@ TEST(Corruption, EveryFlippedByteIsRejected) {
   ASSERT_TRUE(load(file.data(), file.size(), true).ok());
 }
 
-TEST(Corruption, RandomGarbageIsRejected) {
+INSTANTIATE_TEST_SUITE_P(Files, Corruption, ::testing::Bool(),
+                         [](const auto& info) { return info.param ? "int4" : "int8"; });
+
+TEST(CorruptionGarbage, RandomGarbageIsRejected) {
   std::vector<uint8_t> junk(8192);
   uint64_t x = 0x9E3779B97F4A7C15ull;
   for (int round = 0; round < 200; ++round) {
