@@ -45,7 +45,8 @@ if(TARGET smodp_preprocess)
 endif()
 install(DIRECTORY runtime/include/smodp/runtime DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp
         COMPONENT dev)
-foreach(h config.h crc32c.h diffusion.h int8_layout.h normalize.h tensors.h text_encoder.h)
+foreach(h config.h crc32c.h diffusion.h int4_layout.h int8_layout.h normalize.h tensors.h
+          text_encoder.h)
   install(FILES models/include/smodp/models/${h}
           DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/smodp/models COMPONENT dev)
 endforeach()
