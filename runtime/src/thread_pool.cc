@@ -25,7 +25,7 @@ inline void cpu_relax(int* spins) {
 
 }  // namespace
 
-ThreadPool::ThreadPool(int threads) {
+ThreadPool::ThreadPool(int threads) : threads_(threads > 1 ? threads : 1) {
   // The first run's ticket: generation 1, and no part left to claim until run() publishes one.
   ticket_.store(uint64_t{0xffffffffu}, std::memory_order_relaxed);
   workers_.reserve(threads > 1 ? threads - 1 : 0);

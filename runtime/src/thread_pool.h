@@ -35,7 +35,7 @@ class ThreadPool {
   ThreadPool(const ThreadPool&) = delete;
   ThreadPool& operator=(const ThreadPool&) = delete;
 
-  int size() const { return static_cast<int>(workers_.size()) + 1; }
+  int size() const { return threads_; }
 
   // Between begin() and end(), run() may be called; workers spin instead of sleeping.
   void begin();
@@ -54,6 +54,9 @@ class ThreadPool {
   int claim();
   void run_part(int part, bool worker);
 
+  // Fixed before the first worker starts: workers read it while the constructor is still
+  // starting the others, so it cannot be workers_.size().
+  const int threads_;
   std::vector<std::thread> workers_;
   // The current run's generation (high 32 bits) and next unclaimed part (low 32 bits), one word
   // so a claim cannot take a part of a run that has already been replaced by the next one.
