@@ -135,6 +135,12 @@ using V = F16;
 
 namespace {
 
+// Below this many multiply-accumulates a convolution runs on the calling thread. Each part
+// reads the padded input the caller just wrote and writes maps the caller reads next, so a
+// split costs two cache transfers of the maps besides the hand-off: at 2.4M MACs (the edge
+// model's stage convolutions) two threads made the chunk slower than one.
+constexpr long kParallelConvMacs = 1L << 22;
+
 struct ConvJob {
   KernelPath path;
   ConvArgs a;
@@ -187,7 +193,8 @@ void conv3x3(KernelPath path, const float* in, int cin, int side, const float* w
   const ConvGeometry g = conv_geometry(side, stride);
   prepare(in, cin, side, stride, g, pad);
   ConvJob j{path, ConvArgs{pad, &g, cin, w, bias, cout, flat}, out};
-  if (pool && cout >= 8)
+  const long macs = static_cast<long>(g.out_side) * g.out_side * cout * cin * 9;
+  if (pool && cout >= 8 && macs >= kParallelConvMacs)
     pool->run(conv_part, &j);
   else
     conv_part(&j, 0, 1);
