@@ -59,6 +59,12 @@ head -c 40 "$o/eval_int8.json" | grep -q '"success_rate"' || { echo "eval JSON l
 grep -q '"initial_states": "training"' "$o/eval_training_states.json" ||
   { echo "eval --training-states"; exit 1; }
 grep -q '"initial_states": "evaluation"' "$o/eval_int8.json" || { echo "eval states"; exit 1; }
+grep -q '"conditioning": "instruction"' "$o/eval_int8.json" || { echo "eval conditioning"; exit 1; }
+# A two-goal `long` task, goal by goal, with a model trained on one-goal tasks.
+"$smodp" eval --model "$o/policy_int8.smodp" --suite long --goal-by-goal --episodes 1 --tasks 0 \
+  --workers 1 --quiet --json "$o/eval_long_goals.json"
+grep -q '"conditioning": "goal_by_goal"' "$o/eval_long_goals.json" ||
+  { echo "eval --goal-by-goal"; exit 1; }
 # Options of the from-scratch pipeline need --from-scratch.
 if "$smodp" demo --steps 10 --out "$o.bad" > /dev/null 2>&1; then
   echo "--steps without --from-scratch was accepted"; exit 1

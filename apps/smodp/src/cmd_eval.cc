@@ -41,6 +41,10 @@ int run_eval(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--seed", o.seed, "seed of the chunks' initial noise")->capture_default_str();
   app.add_option("--n-exec", o.n_exec, "actions executed per chunk (0: the model's)");
+  app.add_flag("--goal-by-goal", o.goal_by_goal,
+               "condition the policy on one goal at a time, the first not yet satisfied, as its "
+               "one-goal task (\"put the X on the Y\"), instead of the whole instruction: runs "
+               "`long` tasks with a model trained on `multi`");
   app.add_option("--json", json_out, "write the results as JSON (success_rate first)");
   app.add_option("--contact-sheet", o.contact_sheet,
                  "PNG of a few episodes' frames with the predicted skill");

@@ -51,15 +51,22 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
                            const EvalOptions& o, SheetStrip* strip) {
   const auto& cfg = runner.config();
   const Task& task = suite.tasks[t];
-  int task_index = runner.find_task(task.name);
-  if (task_index < 0) task_index = runner.find_task(task.instruction);
-  std::vector<float> goal_vec;
-  runtime::Goal goal;
-  if (task_index >= 0) {
-    goal = runtime::Goal::task(task_index);
-  } else {  // not in the model's table: the built-in encoder's embedding of the instruction
-    goal_vec = models::lexical_embedding(task.instruction, cfg.text_dim);
-    goal = runtime::Goal::raw(goal_vec.data(), cfg.text_dim);
+  // What the policy is conditioned on: the whole task, or (goal by goal) each goal's one-goal
+  // task. raw_goals keeps the embeddings a raw Goal points into.
+  const int conditions = o.goal_by_goal ? static_cast<int>(task.goals.size()) : 1;
+  std::vector<std::vector<float>> raw_goals(static_cast<size_t>(conditions));
+  std::vector<runtime::Goal> goals(static_cast<size_t>(conditions));
+  for (int c = 0; c < conditions; ++c) {
+    const std::string name = o.goal_by_goal ? goal_name(task, c) : task.name;
+    const std::string instruction = o.goal_by_goal ? goal_instruction(task, c) : task.instruction;
+    int task_index = runner.find_task(name);
+    if (task_index < 0) task_index = runner.find_task(instruction);
+    if (task_index >= 0) {
+      goals[c] = runtime::Goal::task(task_index);
+    } else {  // not in the model's table: the built-in encoder's embedding of the instruction
+      raw_goals[c] = models::lexical_embedding(instruction, cfg.text_dim);
+      goals[c] = runtime::Goal::raw(raw_goals[c].data(), cfg.text_dim);
+    }
   }
   const int n_exec = o.n_exec > 0 ? std::min(o.n_exec, cfg.horizon) : cfg.n_exec;
   const int S = cfg.image_size, F = cfg.n_frames;
@@ -76,7 +83,16 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
   bool first = true;
   std::string skill;
   std::vector<bool> reached(task.goals.size(), false);
+  int current = 0;  // the condition of the chunks being executed
   while (!env.done()) {
+    if (o.goal_by_goal) {
+      // The first goal not satisfied now (an object knocked off its receptacle is put back
+      // first); a change of goal discards the rest of the chunk.
+      int next = 0;
+      while (next + 1 < conditions && env.goal_satisfied(next)) ++next;
+      if (next != current) in_chunk = n_exec;
+      current = next;
+    }
     env.observe(&ob);
     for (int v = 0; v < 2; ++v) {
       const auto& img = v == 0 ? ob.agentview : ob.eye_in_hand;
@@ -102,7 +118,7 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
       const uint64_t seed =
           hash_seed("eval", o.seed, static_cast<uint64_t>(t) << 32 | e) + chunk_index;
       const auto t0 = Clock::now();
-      const runtime::Status s = runner.act(obs, goal, seed, &res);
+      const runtime::Status s = runner.act(obs, goals[current], seed, &res);
       out.act_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
       if (!s.ok())
         throw std::runtime_error(std::string("policy error: ") + runtime::to_string(s.code) + ": " +
@@ -136,6 +152,7 @@ std::string EvalResult::to_json() const {
   j["successes"] = successes;
   j["unstable_episodes"] = unstable_episodes;
   j["initial_states"] = training_states ? "training" : "evaluation";
+  j["conditioning"] = goal_by_goal ? "goal_by_goal" : "instruction";
   j["seconds"] = seconds;
   j["chunks"] = chunks;
   j["act_ms_median"] = act_ms_median;
@@ -243,6 +260,7 @@ EvalResult evaluate(const EvalOptions& o) {
   ::close(fds[1]);
   EvalResult res;
   res.training_states = o.training_states;
+  res.goal_by_goal = o.goal_by_goal;
   std::vector<TaskResult> per(suite.tasks.size());
   std::vector<double> act_ms;
   std::string buf;

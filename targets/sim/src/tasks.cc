@@ -111,11 +111,9 @@ Task make_task(const std::vector<std::pair<int, int>>& pairs, uint64_t seed, int
   for (int r : ri) t.receptacles.push_back(recs[r]);
   std::string instr, name;
   for (size_t i = 0; i < t.goals.size(); ++i) {
-    const auto& o = t.objects[t.goals[i].object];
-    const auto& r = t.receptacles[t.goals[i].receptacle];
-    instr += (i ? " and then put " : "put ") + phrase(o, r);
-    name += (i ? "_then_" : "") + safe_name(o.name) +
-            (r.relation() == Relation::kIn ? "_in_" : "_on_") + safe_name(r.name);
+    const int g = static_cast<int>(i);
+    instr += i ? " and then " + goal_instruction(t, g) : goal_instruction(t, g);
+    name += (i ? "_then_" : "") + goal_name(t, g);
   }
   t.instruction = instr;
   t.name = name;
@@ -124,6 +122,18 @@ Task make_task(const std::vector<std::pair<int, int>>& pairs, uint64_t seed, int
 }
 
 }  // namespace
+
+std::string goal_instruction(const Task& t, int goal) {
+  const Goal& g = t.goals.at(static_cast<size_t>(goal));
+  return "put " + phrase(t.objects[g.object], t.receptacles[g.receptacle]);
+}
+
+std::string goal_name(const Task& t, int goal) {
+  const Goal& g = t.goals.at(static_cast<size_t>(goal));
+  const ReceptacleSpec& r = t.receptacles[g.receptacle];
+  return safe_name(t.objects[g.object].name) + (r.relation() == Relation::kIn ? "_in_" : "_on_") +
+         safe_name(r.name);
+}
 
 std::string skill_approach(const ObjectSpec& o) {
   return "approach " + o.name;

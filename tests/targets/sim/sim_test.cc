@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -93,6 +94,23 @@ TEST(Suites, OodCombinationsAreUnseenInMulti) {
   const auto multi = make_suite("multi"), ood = make_suite("ood");
   for (const auto& t : ood.tasks)
     for (const auto& m : multi.tasks) EXPECT_NE(t.instruction, m.instruction);
+}
+
+// `eval --goal-by-goal` conditions a `multi` model on each goal of a `long` task as the
+// `multi` task of that pair: the names and instructions must be the `multi` tasks' own.
+TEST(Suites, LongGoalsAreMultiTasksByNameAndInstruction) {
+  const auto multi = make_suite("multi"), lng = make_suite("long");
+  for (const auto& t : lng.tasks) {
+    ASSERT_EQ(t.goals.size(), 2u);
+    for (int g = 0; g < 2; ++g) {
+      const auto it = std::find_if(multi.tasks.begin(), multi.tasks.end(),
+                                   [&](const Task& m) { return m.name == goal_name(t, g); });
+      ASSERT_NE(it, multi.tasks.end()) << t.name << " goal " << g;
+      EXPECT_EQ(it->instruction, goal_instruction(t, g));
+      EXPECT_EQ(goal_name(*it, 0), it->name);
+    }
+    EXPECT_EQ(t.instruction, goal_instruction(t, 0) + " and then " + goal_instruction(t, 1));
+  }
 }
 
 TEST(InitialStates, AreFixedAndDistinct) {

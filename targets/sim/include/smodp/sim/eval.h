@@ -19,8 +19,12 @@ struct EvalOptions {
   int workers = 0;         // 0: one per core
   bool fp32 = false;       // require a float32 model (the verification path)
   std::string kernel = "auto";
-  uint64_t seed = 0;          // chunk seeds derive from it, the task and the episode
-  int n_exec = 0;             // actions executed per chunk; 0: the model's n_exec
+  uint64_t seed = 0;  // chunk seeds derive from it, the task and the episode
+  int n_exec = 0;     // actions executed per chunk; 0: the model's n_exec
+  // Condition the policy on one goal at a time (the one-goal task of the first goal not yet
+  // satisfied) instead of the whole instruction: how a task planner runs a `long` task with a
+  // policy trained on one-goal tasks.
+  bool goal_by_goal = false;
   std::string contact_sheet;  // PNG of a few episodes' frames with the predicted skill
   int sheet_episodes = 4;
   bool progress = true;
@@ -41,6 +45,7 @@ struct EvalResult {
   // Episodes ended early because the physics diverged (counted as failures).
   int unstable_episodes = 0;
   bool training_states = false;  // run from the demonstrations' states (EvalOptions)
+  bool goal_by_goal = false;     // conditioned one goal at a time (EvalOptions)
   std::vector<TaskResult> tasks;
   double seconds = 0;
   double act_ms_median = 0;  // policy latency per chunk, over all chunks

@@ -70,6 +70,12 @@ struct InitialState {
 // gives further states (used for collecting training demonstrations).
 InitialState initial_state(const Suite& suite, int task, int index);
 
+// One goal of a task as a task of its own: "put the red cube on the blue plate" and
+// "red_cube_on_blue_plate", the instruction and name of the one-goal task with that pair (the
+// `multi` and `ood` tasks are such tasks; a `long` task's goals are `multi` tasks).
+std::string goal_instruction(const Task& t, int goal);
+std::string goal_name(const Task& t, int goal);
+
 std::string skill_approach(const ObjectSpec& o);
 std::string skill_pick(const ObjectSpec& o);
 std::string skill_move(const ReceptacleSpec& r);
