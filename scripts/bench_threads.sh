@@ -20,6 +20,12 @@ median_of() {
   "$1" bench --model "$model" --threads "$2" --chunks "$chunks" --json |
     python3 -c 'import json, sys; d = json.load(sys.stdin); print(d["median_ms"], d["p99_ms"])'
 }
+# What the figures belong to: the CPU, its vector features and the kernel path the tool picks.
+echo "cpu: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //'), $(nproc) cores"
+echo "features: $(grep -m1 '^flags' /proc/cpuinfo | tr ' ' '\n' | grep -E '^(avx2|avx512f|avx512_vnni|avx_vnni|asimddp)$' | tr '\n' ' ')"
+"$tool" bench --model "$model" --chunks 1 --json |
+  python3 -c 'import json, sys; d = json.load(sys.stdin); print("kernel:", d["kernel"], " model:", d["model"])'
+echo "load average: $(cut -d' ' -f1-3 /proc/loadavg)"
 for _ in $(seq "$rounds"); do
   line="$(median_of "$tool" 1) $(median_of "$tool" 2)"
   [ -n "$other" ] && line="$line $(median_of "$other" 2)"
