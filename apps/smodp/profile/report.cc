@@ -348,16 +348,18 @@ std::string report_text(const ordered_json& r) {
       r["chunk_ms"]["mean"].get<double>(), r["chunk_ms"]["p50"].get<double>(),
       r["chunk_ms"]["p99"].get<double>());
   add("\n%-5s %-6s %9s %10s %9s %6s %6s %8s %9s %9s %9s %9s %6s\n", "layer", "expert", "params",
-      "int8 B", "scale B", "act.c", "act.a", "tok/call", "total ms", "mean us", "p50 us", "p99 us",
-      "share");
+      "int8/4 B", "scale B", "act.c", "act.a", "tok/call", "total ms", "mean us", "p50 us",
+      "p99 us", "share");
   for (const auto& x : r["experts"])
     add("%-5d %-6d %9llu %10llu %9llu %6.3f %6.3f %8.1f %9.3f %9.1f %9.1f %9.1f %5.1f%%\n",
         x["layer"].get<int>(), x["expert"].get<int>(), x["parameters"].get<unsigned long long>(),
-        x["int8_bytes"].get<unsigned long long>(), x["scale_bytes"].get<unsigned long long>(),
-        x["activation"]["context"].get<double>(), x["activation"]["action"].get<double>(),
-        x["tokens_per_call"].get<double>(), x["time_us"]["total"].get<double>() / 1e3,
-        x["time_us"]["mean"].get<double>(), x["time_us"]["p50"].get<double>(),
-        x["time_us"]["p99"].get<double>(), 100 * x["chunk_share"].get<double>());
+        // int8 or int4 data: a file has one or the other for its experts.
+        x["int8_bytes"].get<unsigned long long>() + x["int4_bytes"].get<unsigned long long>(),
+        x["scale_bytes"].get<unsigned long long>(), x["activation"]["context"].get<double>(),
+        x["activation"]["action"].get<double>(), x["tokens_per_call"].get<double>(),
+        x["time_us"]["total"].get<double>() / 1e3, x["time_us"]["mean"].get<double>(),
+        x["time_us"]["p50"].get<double>(), x["time_us"]["p99"].get<double>(),
+        100 * x["chunk_share"].get<double>());
   add("\n%-16s %8s %12s %8s\n", "op", "calls", "ms/chunk", "share");
   for (const auto& o : r["ops"])
     add("%-16s %8llu %12.4f %7.1f%%%s\n", o["op"].get<std::string>().c_str(),
