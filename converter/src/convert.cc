@@ -54,6 +54,21 @@ void set_errors(TensorReport* rep, double err_sq, double ref_sq, double max_abs)
 
 // The three tensor writers: each creates the data vector first (its `buf` is only valid until
 // the builder's next write), then the scales, name and shape, and fills in `rep`.
+// The rest of an int8 or int4 tensor once its data vector is filled: checksums (while `buf`
+// is still valid), scales, name and shape; the errors are already in `rep`.
+TensorOffset finish_quantized(flatbuffers::FlatBufferBuilder& b, const models::TensorSpec& s,
+                              fb::DType dtype, uint32_t stride, DataOffset data, const uint8_t* buf,
+                              size_t n, const std::vector<float>& scales, TensorReport* rep) {
+  const uint32_t data_crc = models::crc32c(0, buf, n);
+  const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);
+  rep->bytes = n + scales.size() * 4;
+  const auto sc = b.CreateVector(scales);
+  const auto name = b.CreateString(s.name);
+  const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
+  return fb::CreateTensor(b, name, dtype, shape, stride, data, sc, data_crc, scales_crc,
+                          rep->max_abs_error, rep->rel_l2_error);
+}
+
 TensorOffset write_i8(flatbuffers::FlatBufferBuilder& b, const models::TensorSpec& s,
                       const float* w, TensorReport* rep) {
   const int64_t out = s.shape[0], in = s.shape[1];
@@ -73,16 +88,9 @@ TensorOffset write_i8(flatbuffers::FlatBufferBuilder& b, const models::TensorSpe
     for (int64_t i = 0; i < in; ++i)
       buf[models::i8_offset(r, i, stride)] = static_cast<uint8_t>(row[i]);
   }
-  const uint32_t data_crc = models::crc32c(0, buf, n);
-  const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);
   rep->int8 = true;
   set_errors(rep, err_sq, ref_sq, max_abs);
-  rep->bytes = n + scales.size() * 4;
-  const auto sc = b.CreateVector(scales);
-  const auto name = b.CreateString(s.name);
-  const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
-  return fb::CreateTensor(b, name, fb::DType::I8, shape, stride, DataOffset(data), sc, data_crc,
-                          scales_crc, rep->max_abs_error, rep->rel_l2_error);
+  return finish_quantized(b, s, fb::DType::I8, stride, data, buf, n, scales, rep);
 }
 
 TensorOffset write_i4(flatbuffers::FlatBufferBuilder& b, const models::TensorSpec& s,
@@ -105,16 +113,9 @@ TensorOffset write_i4(flatbuffers::FlatBufferBuilder& b, const models::TensorSpe
     for (int64_t g = 0; g < groups; ++g)
       scales[models::i4_scale_index(r, g, groups)] = row_scales[g];
   }
-  const uint32_t data_crc = models::crc32c(0, buf, n);
-  const uint32_t scales_crc = models::crc32c(0, scales.data(), scales.size() * 4);
   rep->int4 = true;
   set_errors(rep, err_sq, ref_sq, max_abs);
-  rep->bytes = n + scales.size() * 4;
-  const auto sc = b.CreateVector(scales);
-  const auto name = b.CreateString(s.name);
-  const auto shape = b.CreateVector(s.shape, static_cast<size_t>(s.rank));
-  return fb::CreateTensor(b, name, fb::DType::I4, shape, stride, DataOffset(data), sc, data_crc,
-                          scales_crc, rep->max_abs_error, rep->rel_l2_error);
+  return finish_quantized(b, s, fb::DType::I4, stride, data, buf, n, scales, rep);
 }
 
 TensorOffset write_f32(flatbuffers::FlatBufferBuilder& b, const models::TensorSpec& s,
