@@ -117,9 +117,38 @@ void write_demo(hid_t data, Bytes& b) {
   H5Gclose(demo);
 }
 
-void write_file(const std::string& path, Bytes& b) {
+// One episode in ALOHA's layout at the file's root, parts of it missing or malformed.
+void write_aloha(hid_t f, Bytes& b) {
+  const uint8_t flags = b.u8();
+  const hsize_t t = b.u8() % 6;
+  if (flags & 1) string_attr(f, "language_instruction", "hand over the red cube");
+  if (flags & 2) number_attr(f, "control_freq", static_cast<double>(b.f32()) * 100);
+  if (flags & 4)
+    dataset(f, "action", {t + (b.u8() % 8 == 0), 1 + b.u8() % 16u}, false, (flags & 0xC0) == 0xC0,
+            b);
+  const hid_t obs = H5Gcreate2(f, "observations", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  if (flags & 8) dataset(obs, "qpos", {t + (b.u8() % 8 == 0), 1 + b.u8() % 16u}, false, false, b);
+  if (flags & 16) dataset(obs, "qvel", {t, 14}, false, false, b);
+  const hid_t images = H5Gcreate2(obs, "images", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  for (const char* cam : {"cam_high", "cam_low", "cam_left_wrist", "cam_right_wrist"}) {
+    const uint8_t c = b.u8();
+    if (c % 8 == 0) continue;
+    const hsize_t s = 1 + c / 8 % 8;
+    std::vector<hsize_t> dims = {t, s, s, 3};
+    if (c % 8 == 1) dims = {t + 1, s, s, 3};
+    if (c % 8 == 2) dims = {t, s, s};
+    dataset(images, cam, dims, c % 8 != 3, (flags & 0xC0) == 0x80, b);
+  }
+  H5Gclose(images);
+  H5Gclose(obs);
+}
+
+// Returns whether the file holds ALOHA's layout (then the `aloha` config fits it).
+bool write_file(const std::string& path, Bytes& b) {
   const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   const uint8_t flags = b.u8();
+  const bool aloha = flags % 16 == 0 && (flags & 16);
+  if (aloha) write_aloha(f, b);
   if (flags % 16 != 0) {
     const hid_t data = H5Gcreate2(f, "data", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
     static const char* kInfo[] = {R"({"language_instruction": "open the drawer"})",
@@ -135,6 +164,7 @@ void write_file(const std::string& path, Bytes& b) {
     H5Gclose(data);
   }
   H5Fclose(f);
+  return aloha;
 }
 
 }  // namespace
@@ -144,13 +174,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       (getenv("TMPDIR") ? std::string(getenv("TMPDIR")) : std::string("/tmp")) +
       "/smodp_fuzz_hdf5_" + std::to_string(getpid()) + ".hdf5";
   static const smodp::models::ModelConfig tiny = smodp::models::load_config("tiny");
+  static const smodp::models::ModelConfig aloha = smodp::models::load_config("aloha");
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   Bytes b{data, size};
   const bool with_config = b.u8() & 1;
-  write_file(path, b);
+  const bool is_aloha = write_file(path, b);
   using namespace smodp::trainer;
   try {
-    const auto demos = read_demo_file(path, DataOptions{}, with_config ? &tiny : nullptr);
+    const smodp::models::ModelConfig* cfg = is_aloha ? &aloha : &tiny;
+    const auto demos = read_demo_file(path, DataOptions{}, with_config ? cfg : nullptr);
     for (const Demo& d : demos) {
       if (d.length < 1 || d.actions.size() != static_cast<size_t>(d.length) * d.action_dim ||
           d.proprio.size() != static_cast<size_t>(d.length) * d.proprio_dim)

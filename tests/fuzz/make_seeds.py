@@ -64,3 +64,11 @@ put("fuzz_node_checks", "task", bytes([2]) + "put the red cube on the blue plate
 put("fuzz_hdf5_demos", "complete", bytes([0, 0x31, 0, 1, 2, 0x1F, 3]) + bytes(range(256)) * 4)
 put("fuzz_hdf5_demos", "config", bytes([1, 0x71, 1, 1, 3, 0xFF, 2]) + bytes(range(255, 0, -1)) * 4)
 put("fuzz_hdf5_demos", "empty_data", bytes([0, 0x11, 0, 0]))
+# An ALOHA episode read without a config: file flags 0x10, every part present (0x1F), T = 3, a
+# control_freq, 14-D action, qpos and qvel, four 8 px uint8 cameras (camera byte 0x3C).
+_t = 3
+_floats = lambda n: bytes((i * 7) % 256 for i in range(4 * n))
+put("fuzz_hdf5_demos", "aloha",
+    bytes([0, 0x10, 0x1F, _t]) + bytes([0x3F, 0, 0, 0]) + bytes([1, 13]) + _floats(_t * 14) +
+    bytes([1, 13]) + _floats(_t * 14) + _floats(_t * 14) +
+    b"".join(bytes([0x3C]) + bytes((i * 3) % 256 for i in range(_t * 8 * 8 * 3)) for _ in range(4)))

@@ -94,7 +94,9 @@ def main(argv=None):
     ap.add_argument("--annotations", required=True)
     ap.add_argument("--samples", type=int, default=1024)
     ap.add_argument("--batch", type=int, default=32, help="batch for the loss gradients")
-    ap.add_argument("--control-hz", type=float, default=20.0)
+    ap.add_argument("--control-hz", type=float, default=None,
+                    help="control frequency of the annotations (default: the layout's, LIBERO 20 Hz, "
+                         "ALOHA 50 Hz)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", help="write the measures as JSON here")
     args = ap.parse_args(argv)

@@ -8,11 +8,14 @@ Here:          train_ddp.py --spawn 2 --data demo.hdf5 ...
   (torch.multiprocessing.spawn, gloo over tcp://127.0.0.1:PORT; Debian's torchrun 1.13 fails
    at launch on this kind of machine)
 
-Data: data/demo_i/obs/{agentview_rgb, eye_in_hand_rgb, joint_states, gripper_states},
-data/demo_i/actions, problem_info JSON (attribute of data/, or a dataset) with
-language_instruction. Annotations: {"<file stem>/demo_<i>": {"task_skill_count": n,
-"skill_details": [{"skill_number", "temporal_boundary": [start_s, end_s], "description"}]}}
-at --control-hz (20). Goals and skills use the built-in lexical encoder.
+Data, per file in LIBERO's layout: data/demo_i/obs/{agentview_rgb, eye_in_hand_rgb,
+joint_states, gripper_states}, data/demo_i/actions, problem_info JSON (attribute of data/, or
+a dataset) with language_instruction; or one episode in ALOHA's layout:
+/observations/{qpos, images/cam_high, cam_low, cam_left_wrist, cam_right_wrist}, /action and a
+language_instruction attribute on the root, read as demo_0. Annotations: {"<file
+stem>/demo_<i>": {"task_skill_count": n, "skill_details": [{"skill_number",
+"temporal_boundary": [start_s, end_s], "description"}]}} at --control-hz (default the
+layout's: 20 for LIBERO, 50 for ALOHA). Goals and skills use the built-in lexical encoder.
 
 --data-mode stream (default) reads samples from the files in DataLoader workers, so a rank's
 memory does not grow with the data; --data-mode memory loads every frame into every rank
@@ -281,7 +284,9 @@ def main(argv=None):
     ap.add_argument("--weight-decay", type=float, default=0.05)
     ap.add_argument("--clip", type=float, default=1.0)
     ap.add_argument("--ema", type=float, default=0.999)
-    ap.add_argument("--control-hz", type=float, default=20.0)
+    ap.add_argument("--control-hz", type=float, default=None,
+                    help="control frequency of the annotations (default: the layout's, LIBERO 20 Hz, "
+                         "ALOHA 50 Hz)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="CPU threads per process")
     ap.add_argument("--log-every", type=int, default=50)

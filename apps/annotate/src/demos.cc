@@ -165,12 +165,61 @@ herr_t collect_demo(hid_t, const char* name, const H5L_info_t*, void* op) {
   return 0;
 }
 
+// Checks the camera dataset `d->images` under `loc` and records its frame count and size.
+void check_images(hid_t loc, const std::string& where, DemoInfo* d) {
+  const std::string& cam = d->images;
+  if (H5Lexists(loc, cam.substr(0, cam.find('/')).c_str(), H5P_DEFAULT) <= 0 ||
+      H5Lexists(loc, cam.c_str(), H5P_DEFAULT) <= 0)
+    fail(where, "no " + cam + " images");
+  Handle ds(H5Dopen2(loc, cam.c_str(), H5P_DEFAULT), H5Dclose);
+  if (!ds.ok()) fail(where, cam + " is not a dataset");
+  const auto dims = dims_of(ds.get());
+  if (dims.size() != 4 || dims[3] != 3 || dims[1] != dims[2] || dims[0] == 0)
+    fail(where, cam + " must be (T, S, S, 3) RGB images");
+  Handle type(H5Dget_type(ds.get()), H5Tclose);
+  if (H5Tget_class(type.get()) != H5T_INTEGER || H5Tget_size(type.get()) != 1)
+    fail(where, cam + " must hold uint8 pixels");
+  d->length = static_cast<int>(dims[0]);
+  d->image_size = static_cast<int>(dims[1]);
+}
+
+// Instruction and control frequency from `data` (shared attributes) and `demo`.
+void read_attributes(hid_t data, hid_t demo, const std::string& where, const std::string& stem,
+                     double layout_freq, const DemoReadOptions& opts, DemoInfo* d) {
+  if (!find_instruction(data, demo, &d->instruction)) d->instruction.clear();
+  d->task = d->instruction.empty() ? stem : d->instruction;
+  d->control_freq = opts.default_control_freq > 0 ? opts.default_control_freq : layout_freq;
+  double f = 0;
+  if (find_control_freq(data, demo, &f)) d->control_freq = f;
+  if (opts.control_freq_override > 0) d->control_freq = opts.control_freq_override;
+  if (!(d->control_freq > 0)) fail(where, "control frequency must be positive");
+}
+
+// One ALOHA episode: the file is demo_0.
+DemoInfo aloha_episode(hid_t file, const std::string& path, const DemoReadOptions& opts) {
+  DemoInfo d;
+  d.file = path;
+  d.name = "demo_0";
+  const std::string stem = fs::path(path).stem().string();
+  d.key = stem + "/demo_0";
+  d.images = "observations/images/" + (opts.camera.empty() ? "cam_high" : opts.camera);
+  const std::string where = path + ":demo_0";
+  check_images(file, where, &d);
+  read_attributes(file, file, where, stem, 50.0, opts, &d);
+  return d;
+}
+
 std::vector<DemoInfo> list_file(const std::string& path, const DemoReadOptions& opts) {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!file.ok()) fail(path, "cannot open as an HDF5 file");
-  if (H5Lexists(file.get(), "data", H5P_DEFAULT) <= 0) fail(path, "no group data/");
+  if (H5Lexists(file.get(), "data", H5P_DEFAULT) <= 0) {
+    if (H5Lexists(file.get(), "observations", H5P_DEFAULT) > 0 &&
+        H5Lexists(file.get(), "action", H5P_DEFAULT) > 0)
+      return {aloha_episode(file.get(), path, opts)};
+    fail(path, "neither LIBERO's layout (group data/) nor ALOHA's (/observations and /action)");
+  }
   Handle data(H5Gopen2(file.get(), "data", H5P_DEFAULT), H5Gclose);
   if (!data.ok()) fail(path, "data/ is not a group");
   std::vector<std::pair<int, std::string>> names;
@@ -193,27 +242,10 @@ std::vector<DemoInfo> list_file(const std::string& path, const DemoReadOptions& 
     const std::string where = path + ":" + name;
     Handle demo(H5Gopen2(data.get(), name.c_str(), H5P_DEFAULT), H5Gclose);
     if (!demo.ok()) fail(where, "not a group");
-    const std::string cam = "obs/" + opts.camera;
-    if (H5Lexists(demo.get(), "obs", H5P_DEFAULT) <= 0 ||
-        H5Lexists(demo.get(), cam.c_str(), H5P_DEFAULT) <= 0)
-      fail(where, "no " + cam + " images");
-    Handle ds(H5Dopen2(demo.get(), cam.c_str(), H5P_DEFAULT), H5Dclose);
-    if (!ds.ok()) fail(where, cam + " is not a dataset");
-    const auto dims = dims_of(ds.get());
-    if (dims.size() != 4 || dims[3] != 3 || dims[1] != dims[2] || dims[0] == 0)
-      fail(where, cam + " must be (T, S, S, 3) RGB images");
-    Handle type(H5Dget_type(ds.get()), H5Tclose);
-    if (H5Tget_class(type.get()) != H5T_INTEGER || H5Tget_size(type.get()) != 1)
-      fail(where, cam + " must hold uint8 pixels");
-    d.length = static_cast<int>(dims[0]);
-    d.image_size = static_cast<int>(dims[1]);
-    if (!find_instruction(data.get(), demo.get(), &d.instruction)) d.instruction.clear();
-    d.task = d.instruction.empty() ? stem : d.instruction;
-    d.control_freq = opts.default_control_freq;
-    double f = 0;
-    if (find_control_freq(data.get(), demo.get(), &f)) d.control_freq = f;
-    if (opts.control_freq_override > 0) d.control_freq = opts.control_freq_override;
-    if (!(d.control_freq > 0)) fail(where, "control frequency must be positive");
+    d.images = "obs/" + (opts.camera.empty() ? std::string("agentview_rgb") : opts.camera);
+    check_images(demo.get(), where, &d);
+    d.images = "data/" + name + "/" + d.images;  // from the file's root, for read_frames
+    read_attributes(data.get(), demo.get(), where, stem, 20.0, opts, &d);
     out.push_back(std::move(d));
   }
   return out;
@@ -262,7 +294,7 @@ std::vector<std::vector<uint8_t>> read_frames(const DemoInfo& demo, const DemoRe
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   Handle file(H5Fopen(demo.file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!file.ok()) fail(demo.file, "cannot open as an HDF5 file");
-  const std::string path = "data/" + demo.name + "/obs/" + opts.camera;
+  const std::string& path = demo.images;
   Handle ds(H5Dopen2(file.get(), path.c_str(), H5P_DEFAULT), H5Dclose);
   if (!ds.ok()) fail(where, "cannot open " + path);
   const auto dims = dims_of(ds.get());

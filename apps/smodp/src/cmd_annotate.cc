@@ -81,7 +81,10 @@ int run_annotate(int argc, char** argv) {
   app.add_option("--jpeg-quality", o.jpeg_quality)->capture_default_str();
   app.add_flag("--rotate180", o.rotate180, "rotate frames (LIBERO stores them upside down)");
   app.add_option("--max-tokens", o.max_tokens, "answer length limit sent to the server");
-  app.add_option("--camera", o.read.camera, "obs/ key of the frames")->capture_default_str();
+  app.add_option("--camera", o.read.camera,
+                 "camera whose frames the model sees: an obs/ key (LIBERO layout, default "
+                 "agentview_rgb) or an observations/images/ key (ALOHA layout, default "
+                 "cam_high)");
   app.add_option("--control-freq", freq,
                  "control frequency (Hz) used for every demo; default: the file's, else 20");
   app.add_flag(

@@ -64,13 +64,15 @@ int run_train(int argc, char** argv) {
                "leave out demonstrations that fail their checks (warning and count) instead "
                "of stopping at the first");
   app.add_option("--views", views,
-                 "comma-separated obs/ camera keys in view order (default "
-                 "agentview_rgb,eye_in_hand_rgb)");
+                 "comma-separated camera keys in view order, under obs/ (LIBERO layout, default "
+                 "agentview_rgb,eye_in_hand_rgb) or observations/images/ (ALOHA layout, "
+                 "default cam_high,cam_low,cam_left_wrist,cam_right_wrist)");
   app.add_option("--proprio-keys", proprio,
-                 "comma-separated obs/ keys concatenated into proprio (default "
-                 "joint_states,gripper_states)");
+                 "comma-separated keys concatenated into proprio, under obs/ (LIBERO, default "
+                 "joint_states,gripper_states) or observations/ (ALOHA, default qpos)");
   app.add_option("--control-freq", o.data_options.control_freq_override,
-                 "control frequency in Hz for every file (default: the file's, else 20)");
+                 "control frequency in Hz for every file (default: the file's, else 20 for "
+                 "LIBERO files and 50 for ALOHA files)");
   app.add_flag("--quiet,-q", quiet, "no progress bar");
   CLI11_PARSE(app, argc, argv);
 

@@ -375,5 +375,38 @@ TEST_F(AnnotateServer, ReadsFramesStrided) {
   EXPECT_THROW(list_demos({(dir_ / "objects.json").string()}, DemoReadOptions{}), AnnotateError);
 }
 
+// ALOHA's layout: one episode per file, listed as demo_0 at 50 Hz, frames from cam_high
+// unless another camera is named.
+TEST_F(AnnotateServer, ListsAlohaEpisodes) {
+  const std::string ep = (dir_ / "episode_4.hdf5").string();
+  annotate_test::write_aloha_fixture({ep, "hand over the red cube", {30}, 8, 0, ""});
+  const auto demos = list_demos({ep, bowl_}, DemoReadOptions{});
+  ASSERT_EQ(demos.size(), 4u);
+  const DemoInfo& d = demos[0];
+  EXPECT_EQ(d.key, "episode_4/demo_0");
+  EXPECT_EQ(d.task, "hand over the red cube");
+  EXPECT_EQ(d.length, 30);
+  EXPECT_EQ(d.image_size, 8);
+  EXPECT_DOUBLE_EQ(d.control_freq, 50.0);
+  EXPECT_DOUBLE_EQ(demos[1].control_freq, 20.0);  // the LIBERO file beside it
+  auto frames = read_frames(d, DemoReadOptions{}, 4);
+  ASSERT_EQ(frames.size(), 8u);  // t = 0, 4, ..., 28
+  EXPECT_EQ(frames[3][5], static_cast<uint8_t>(12 * 7 + 5));
+  DemoReadOptions low;
+  low.camera = "cam_low";
+  const auto low_demos = list_demos({ep}, low);
+  frames = read_frames(low_demos[0], low, 4);
+  EXPECT_EQ(frames[3][5], static_cast<uint8_t>(12 * 7 + 5 + 100));
+  low.camera = "cam_left_wrist";
+  try {
+    list_demos({ep}, low);
+    ADD_FAILURE() << "a missing camera was accepted";
+  } catch (const AnnotateError& e) {
+    EXPECT_NE(std::string(e.what()).find("no observations/images/cam_left_wrist images"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace smodp::annotate

@@ -77,6 +77,36 @@ void write_fixture(const FixtureFile& f) {
   H5Fclose(file);
 }
 
+void write_aloha_fixture(const FixtureFile& f) {
+  hid_t file = H5Fcreate(f.path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (file < 0) throw std::runtime_error("cannot create " + f.path);
+  string_attr(file, "language_instruction", f.instruction);
+  hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
+  H5Pset_create_intermediate_group(lcpl, 1);
+  auto write = [&](const char* name, hid_t type, std::vector<hsize_t> dims, const void* v) {
+    hid_t space = H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr);
+    hid_t ds = H5Dcreate2(file, name, type, space, lcpl, H5P_DEFAULT, H5P_DEFAULT);
+    H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, v);
+    H5Dclose(ds);
+    H5Sclose(space);
+  };
+  const int t_len = f.lengths.at(0), s = f.image_size;
+  const hsize_t T = static_cast<hsize_t>(t_len), S = static_cast<hsize_t>(s);
+  for (int cam = 0; cam < 2; ++cam) {
+    std::vector<uint8_t> img(static_cast<size_t>(t_len) * s * s * 3);
+    for (int t = 0; t < t_len; ++t)
+      for (int i = 0; i < s * s * 3; ++i)
+        img[static_cast<size_t>(t) * s * s * 3 + i] = static_cast<uint8_t>(t * 7 + i + cam * 100);
+    write(cam ? "observations/images/cam_low" : "observations/images/cam_high", H5T_NATIVE_UINT8,
+          {T, S, S, 3}, img.data());
+  }
+  std::vector<float> v(static_cast<size_t>(t_len) * 14, 0.1f);
+  write("observations/qpos", H5T_NATIVE_FLOAT, {T, 14}, v.data());
+  write("action", H5T_NATIVE_FLOAT, {T, 14}, v.data());
+  H5Pclose(lcpl);
+  H5Fclose(file);
+}
+
 FakeVlm::FakeVlm(const std::string& scenario_json, const std::string& dir,
                  const std::string& script_name) {
   const std::string scenario = dir + "/scenario.json";

@@ -16,6 +16,10 @@ struct FixtureFile {
 };
 
 void write_fixture(const FixtureFile& f);
+// One episode in ALOHA's layout (/observations/images/cam_high and cam_low, /observations/qpos,
+// /action, a language_instruction attribute on the root): f.lengths[0] steps, pixel (t, i) of
+// cam_high t*7 + i, of cam_low t*7 + i + 100 (mod 256); no control frequency.
+void write_aloha_fixture(const FixtureFile& f);
 
 // Runs tests/apps/annotate/<script> (fake_vlm.py, fake_embedder.py) on a free port of
 // 127.0.0.1 until destroyed.

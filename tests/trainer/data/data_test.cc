@@ -1,4 +1,6 @@
 // Reading LIBERO-layout HDF5 demonstrations, and every bad-data path.
+#include "smodp/trainer/data.h"
+
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
@@ -8,7 +10,6 @@
 #include "fixture.h"
 #include "smodp/models/config_json.h"
 #include "smodp/trainer/annotations.h"
-#include "smodp/trainer/data.h"
 #include "smodp/trainer/embeddings.h"
 #include "smodp/trainer/sampler.h"
 
@@ -206,7 +207,7 @@ TEST(Hdf5Demos, MissingInstructionGroupOrDemos) {
   H5Fclose(f);
   EXPECT_NE(error_of([&] {
               read_demo_file(dir + "/nodata.hdf5", DataOptions{});
-            }).find("missing group 'data'"),
+            }).find("neither LIBERO's layout (group 'data')"),
             std::string::npos);
   f = H5Fcreate((dir + "/nodemos.hdf5").c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   H5Gclose(H5Gcreate2(f, "data", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
@@ -215,6 +216,85 @@ TEST(Hdf5Demos, MissingInstructionGroupOrDemos) {
               read_demo_file(dir + "/nodemos.hdf5", DataOptions{});
             }).find("no demo_<i> groups"),
             std::string::npos);
+}
+
+// ALOHA's layout: one episode per file, read as demo_0 of that file, four cameras, qpos as
+// proprio, 50 Hz; the `aloha` config takes it as it is.
+TEST(Hdf5Demos, ReadsAlohaEpisodes) {
+  const std::string dir = test::temp_dir("aloha");
+  FixtureOptions o;
+  o.steps = 12;
+  for (int e : {0, 1})
+    test::write_aloha_fixture(dir + "/episode_" + std::to_string(e) + ".hdf5", e, o);
+  const auto cfg = models::load_config("aloha");
+  const auto demos = read_demos(expand_data_paths({dir}), DataOptions{}, &cfg);
+  ASSERT_EQ(demos.size(), 2u);
+  const Demo& d = demos[1];
+  EXPECT_EQ(d.layout, DataLayout::kAloha);
+  EXPECT_EQ(d.key(), "episode_1/demo_0");
+  EXPECT_EQ(d.instruction, o.instruction);
+  EXPECT_DOUBLE_EQ(d.control_freq, kAlohaControlFreq);
+  ASSERT_EQ(d.length, 12);
+  ASSERT_EQ(d.n_views(), 4);
+  ASSERT_EQ(d.proprio_dim, 14);
+  ASSERT_EQ(d.action_dim, 14);
+  for (int t : {0, 5, 11}) {
+    for (int j = 0; j < 14; ++j) {
+      EXPECT_FLOAT_EQ(d.proprio[t * 14 + j], test::fixture_joint(1, t, j));
+      EXPECT_FLOAT_EQ(d.actions[t * 14 + j], test::fixture_action(1, t, j));
+    }
+    for (int v = 0; v < 4; ++v)
+      for (int c = 0; c < 3; ++c)
+        ASSERT_EQ(d.image(v, t)[(7 * 64 + 9) * 3 + c], test::fixture_pixel(1, v, t, 7, 9, c));
+  }
+  // Cameras and proprio keys can be chosen as for LIBERO, relative to observations/.
+  DataOptions opts;
+  opts.view_keys = {"cam_left_wrist"};
+  opts.proprio_keys = {"qpos", "qvel"};
+  const Demo one = read_demo_file(dir + "/episode_0.hdf5", opts)[0];
+  ASSERT_EQ(one.n_views(), 1);
+  EXPECT_EQ(one.image(0, 2)[0], test::fixture_pixel(0, 2, 2, 0, 0, 0));
+  EXPECT_EQ(one.proprio_dim, 28);
+  // LIBERO files and ALOHA files are told apart per file.
+  test::write_fixture(dir + "/libero.hdf5");
+  const auto mixed = read_demos(expand_data_paths({dir}), DataOptions{});
+  ASSERT_EQ(mixed.size(), 5u);
+  EXPECT_EQ(mixed[2].layout, DataLayout::kLibero);
+  EXPECT_EQ(mixed[2].n_views(), 2);
+}
+
+TEST(Hdf5Demos, BrokenAlohaEpisodesSayWhat) {
+  const std::string dir = test::temp_dir("aloha_bad");
+  FixtureOptions o;
+  o.steps = 8;
+  auto msg = [&](const FixtureOptions& f) {
+    test::write_aloha_fixture(dir + "/ep.hdf5", 0, f);
+    return error_of([&] { read_demo_file(dir + "/ep.hdf5", DataOptions{}); });
+  };
+  FixtureOptions no_instr = o;
+  no_instr.has_instruction = false;
+  EXPECT_NE(msg(no_instr).find("language_instruction attribute on the file's root"),
+            std::string::npos);
+  FixtureOptions no_cam = o;
+  no_cam.drop_key = "observations/images/cam_low";
+  EXPECT_NE(msg(no_cam).find("missing dataset 'observations/images/cam_low'"), std::string::npos);
+  FixtureOptions no_qpos = o;
+  no_qpos.drop_key = "observations/qpos";
+  EXPECT_NE(msg(no_qpos).find("missing dataset 'observations/qpos'"), std::string::npos);
+  FixtureOptions nan = o;
+  nan.nan_action_step = 3;
+  EXPECT_NE(msg(nan).find("'action' has a non-finite value at step 3"), std::string::npos);
+  // Without /action it is no layout at all; skipped with --skip-bad-demos.
+  FixtureOptions no_action = o;
+  no_action.drop_key = "action";
+  EXPECT_NE(msg(no_action).find("nor ALOHA's"), std::string::npos);
+  DataOptions skip;
+  skip.skip_bad_demos = true;
+  std::vector<std::string> skipped;
+  test::write_aloha_fixture(dir + "/ep.hdf5", 0, nan);
+  EXPECT_THROW(read_demo_file(dir + "/ep.hdf5", skip, nullptr, &skipped), DataError);
+  ASSERT_EQ(skipped.size(), 1u);
+  EXPECT_NE(skipped[0].find("non-finite"), std::string::npos);
 }
 
 TEST(Hdf5Demos, CameraCountMustFitConfig) {

@@ -107,6 +107,42 @@ void write_fixture(const std::string& path, const FixtureOptions& o) {
   H5Fclose(file);
 }
 
+void write_aloha_fixture(const std::string& path, int episode, const FixtureOptions& o) {
+  hid_t file = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (file < 0) throw std::runtime_error("fixture: cannot create " + path);
+  if (o.has_instruction) write_string_attr(file, "language_instruction", o.instruction);
+  const int T = o.steps, S = o.image_size, d = episode;
+  auto want = [&](const std::string& key) { return key != o.drop_key; };
+  const char* cams[] = {"cam_high", "cam_low", "cam_left_wrist", "cam_right_wrist"};
+  for (int v = 0; v < 4; ++v) {
+    const std::string key = std::string("observations/images/") + cams[v];
+    if (!want(key)) continue;
+    std::vector<uint8_t> img(static_cast<size_t>(T) * S * S * 3);
+    for (int t = 0; t < T; ++t)
+      for (int y = 0; y < S; ++y)
+        for (int x = 0; x < S; ++x)
+          for (int c = 0; c < 3; ++c)
+            img[((static_cast<size_t>(t) * S + y) * S + x) * 3 + c] =
+                fixture_pixel(d, v, t, y, x, c);
+    write_dataset(file, key.c_str(), H5T_NATIVE_UINT8, {hsize_t(T), hsize_t(S), hsize_t(S), 3},
+                  img.data());
+  }
+  std::vector<float> qpos(static_cast<size_t>(T) * 14), qvel(qpos.size()), act(qpos.size());
+  for (int t = 0; t < T; ++t)
+    for (int j = 0; j < 14; ++j) {
+      qpos[t * 14 + j] = fixture_joint(d, t, j);
+      qvel[t * 14 + j] = 0.02f;
+      act[t * 14 + j] = fixture_action(d, t, j);
+    }
+  if (o.nan_action_step >= 0) act[o.nan_action_step * 14 + 3] = NAN;
+  if (want("observations/qpos"))
+    write_dataset(file, "observations/qpos", H5T_NATIVE_FLOAT, {hsize_t(T), 14}, qpos.data());
+  if (want("observations/qvel"))
+    write_dataset(file, "observations/qvel", H5T_NATIVE_FLOAT, {hsize_t(T), 14}, qvel.data());
+  if (want("action")) write_dataset(file, "action", H5T_NATIVE_FLOAT, {hsize_t(T), 14}, act.data());
+  H5Fclose(file);
+}
+
 std::string fixture_annotations(const std::string& file_stem, const FixtureOptions& o) {
   std::vector<int> numbers = o.demo_numbers;
   if (numbers.empty())

@@ -39,6 +39,14 @@ inline float fixture_gripper(int demo, int t, int j) {
 
 void write_fixture(const std::string& path, const FixtureOptions& o = {});
 
+// One episode in ALOHA's layout: /observations/{qpos, qvel, images/<camera>} and /action
+// ([T, 14], float32 as ALOHA's recorder writes), four cameras (cam_high, cam_low,
+// cam_left_wrist, cam_right_wrist), a language_instruction attribute on the root unless
+// `has_instruction` is false, no control frequency (ALOHA's files state none: 50 Hz).
+// Values: fixture_pixel(episode, camera, ...), qpos[t][j] = fixture_joint(episode, t, j),
+// action[t][j] = fixture_action(episode, t, j); drop_key names a dataset to leave out.
+void write_aloha_fixture(const std::string& path, int episode, const FixtureOptions& o = {});
+
 // The annotation JSON the fixture's demos expect: two skills per demo, split at the middle.
 std::string fixture_annotations(const std::string& file_stem, const FixtureOptions& o = {});
 

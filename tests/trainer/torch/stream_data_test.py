@@ -54,6 +54,57 @@ def write_file(path, lengths, size=64, instr="put the bowl on the plate", seed=0
             del f[drop]
 
 
+def write_aloha(path, T, size=32, instr="hand over the red cube", seed=0, drop=None):
+    """One episode in ALOHA's layout: float32 qpos/qvel/action [T, 14], four cameras."""
+    import h5py
+    rng = np.random.default_rng(seed)
+    with h5py.File(path, "w") as f:
+        f.attrs["language_instruction"] = instr
+        f.attrs["sim"] = True
+        for v in data.ALOHA_VIEWS:
+            f.create_dataset(f"observations/images/{v}",
+                             data=rng.integers(0, 256, (T, size, size, 3)).astype(np.uint8),
+                             chunks=(1, size, size, 3), compression="gzip", compression_opts=1)
+        f["observations/qpos"] = rng.normal(size=(T, 14)).astype(np.float32)
+        f["observations/qvel"] = rng.normal(size=(T, 14)).astype(np.float32)
+        f["action"] = rng.uniform(-1, 1, (T, 14)).astype(np.float32)
+        if drop:
+            del f[drop]
+
+
+def check_aloha(tmp):
+    """ALOHA episodes: one demo per file, four cameras, qpos as proprio, annotations at 50 Hz;
+    in memory and streamed alike."""
+    d = os.path.join(tmp, "aloha")
+    os.makedirs(d)
+    for e, T in enumerate((12, 9)):
+        write_aloha(os.path.join(d, f"episode_{e}.hdf5"), T, seed=e)
+    cfg = config.from_dict(dict(common.variant("tiny", "block", "skill", n_frames=2),
+                                n_views=4, proprio_dim=14, action_dim=14, image_size=32))
+    ann = {"episode_1/demo_0": {"task_skill_count": 2, "skill_details": [
+        {"skill_number": 1, "temporal_boundary": [0.0, 0.1], "description": "pick up red cube"},
+        {"skill_number": 2, "temporal_boundary": [0.1, 0.18], "description": "hand over red cube"}]}}
+    ix = data.Index(cfg, data.data_files([d]), ann)
+    assert ix.layouts == ["aloha", "aloha"] and [x[1] for x in ix.demos] == ["demo_0", "demo_0"]
+    assert len(ix) == 21 and ix.views[0] == data.ALOHA_VIEWS
+    lab = [ix.labels[s] for s in ix.step_skill[12:21]]
+    # 50 Hz: steps 0-5 are within [0, 0.1] s, steps 6-8 in the second skill.
+    assert lab[:6] == ["pick up red cube"] * 6 and lab[6:] == ["hand over red cube"] * 3, lab
+    mem, stream = data.MemoryDataset(ix), data.StreamDataset(ix)
+    for i in range(len(ix)):
+        s, m = stream[i], mem[i]
+        assert m["images"].shape == (4 * 2, 32, 32, 3) and m["proprio"].shape == (14,)
+        for k in m:
+            assert np.array_equal(s[k], m[k]), (i, k)
+    write_aloha(os.path.join(d, "episode_2.hdf5"), 5, drop="observations/images/cam_low")
+    expect_error(lambda: data.Index(cfg, data.data_files([d]), ann), "episode_2.hdf5:demo_0",
+                 "observations/images", "cam_low")
+    write_aloha(os.path.join(d, "episode_2.hdf5"), 5, drop="action")
+    expect_error(lambda: data.Index(cfg, data.data_files([d]), ann), "episode_2.hdf5",
+                 "nor ALOHA's")
+    print(f"aloha: {len(ix)} samples in {len(ix.demos)} episodes, in memory = streamed")
+
+
 def expect_error(fn, *needles):
     try:
         fn()
@@ -162,7 +213,7 @@ def check_errors(tmp, cfg):
     expect_error(index(p), p, "not a readable HDF5 file")
     p = os.path.join(tmp, "nojoint.hdf5")
     write_file(p, [5, 6], drop="data/demo_1/obs/joint_states")
-    expect_error(index(p), f"{p}:demo_1", "missing dataset joint_states")
+    expect_error(index(p), f"{p}:demo_1", "missing dataset obs/joint_states")
     p = os.path.join(tmp, "noactions.hdf5")
     write_file(p, [5], drop="data/demo_0/actions")
     expect_error(index(p), f"{p}:demo_0", "missing dataset actions")
@@ -245,6 +296,7 @@ def main():
         check_sampler()
         check_errors(tmp, cfg)
         check_capped(tmp)
+        check_aloha(tmp)
     print("ok")
     return 0
 

@@ -1,4 +1,4 @@
-// LIBERO-layout HDF5 demonstrations, read with the HDF5 C API.
+// HDF5 demonstrations in LIBERO's or ALOHA's layout, read with the HDF5 C API.
 #include <hdf5.h>
 
 #include <algorithm>
@@ -173,9 +173,8 @@ void check_finite(const std::vector<float>& v, int cols, const std::string& key,
                       std::to_string(i / cols) + ", column " + std::to_string(i % cols));
 }
 
-void read_images(hid_t demo, const std::string& key, const std::string& where, int expect_t,
+void read_images(hid_t demo, const std::string& path, const std::string& where, int expect_t,
                  const models::ModelConfig* cfg, Demo* d) {
-  const std::string path = "obs/" + key;
   if (!link_exists(demo, path)) fail(where, "missing dataset '" + path + "'");
   Handle ds(H5Dopen2(demo, path.c_str(), H5P_DEFAULT), H5Dclose);
   if (!ds.ok()) fail(where, "cannot open dataset '" + path + "'");
@@ -220,82 +219,145 @@ int demo_number(const std::string& name) {
   return n;
 }
 
-Demo read_one(hid_t data, const std::string& file, const std::string& name, int index,
-              const DataOptions& opts, const models::ModelConfig* cfg) {
+// Where a layout keeps a demo's datasets, relative to the demo's group, and the keys in use.
+struct LayoutKeys {
+  DataLayout layout;
+  std::string actions, obs, images;  // the actions dataset; the prefixes of proprio and images
+  std::vector<std::string> views, proprio;
+  double default_freq;
+};
+
+LayoutKeys layout_keys(DataLayout layout, const DataOptions& opts) {
+  LayoutKeys k;
+  k.layout = layout;
+  const bool aloha = layout == DataLayout::kAloha;
+  k.actions = aloha ? "action" : "actions";
+  k.obs = aloha ? "observations/" : "obs/";
+  k.images = aloha ? "observations/images/" : "obs/";
+  k.views = opts.view_keys.empty() ? default_view_keys(layout) : opts.view_keys;
+  k.proprio = opts.proprio_keys.empty() ? default_proprio_keys(layout) : opts.proprio_keys;
+  k.default_freq = opts.default_control_freq > 0 ? opts.default_control_freq
+                   : aloha                       ? kAlohaControlFreq
+                                                 : kDefaultControlFreq;
+  return k;
+}
+
+// A demo's proprio: the listed keys side by side, one row per step.
+void read_proprio(hid_t demo, const LayoutKeys& k, const std::string& where, int t,
+                  const models::ModelConfig* cfg, Demo* d) {
+  std::vector<std::vector<float>> parts;
+  std::vector<int> widths;
+  for (const auto& key : k.proprio) {
+    std::vector<float> v;
+    int rows = 0;
+    const std::string path = k.obs + key;
+    const int w = read_float_matrix(demo, path, where, &v, &rows);
+    if (rows != t)
+      fail(where, "dataset '" + path + "' has " + std::to_string(rows) + " steps but " + k.actions +
+                      " has " + std::to_string(t));
+    check_finite(v, w, path, where);
+    parts.push_back(std::move(v));
+    widths.push_back(w);
+    d->proprio_dim += w;
+  }
+  if (cfg && d->proprio_dim != cfg->proprio_dim)
+    fail(where, "proprio (" + std::to_string(k.proprio.size()) + " keys) has " +
+                    std::to_string(d->proprio_dim) + " values but the config's proprio_dim is " +
+                    std::to_string(cfg->proprio_dim));
+  d->proprio.resize(static_cast<size_t>(t) * d->proprio_dim);
+  for (int s = 0; s < t; ++s) {
+    int off = 0;
+    for (size_t p = 0; p < parts.size(); ++p) {
+      std::copy_n(parts[p].data() + static_cast<size_t>(s) * widths[p], widths[p],
+                  d->proprio.data() + static_cast<size_t>(s) * d->proprio_dim + off);
+      off += widths[p];
+    }
+  }
+}
+
+// One demo: `demo` is its group (LIBERO's data/demo_<i>, ALOHA's file root); `data` holds the
+// attributes shared by a file's demos (LIBERO's data/, ALOHA's root again).
+Demo read_one(hid_t data, hid_t demo, const std::string& file, const std::string& name, int index,
+              const LayoutKeys& k, const DataOptions& opts, const models::ModelConfig* cfg) {
   Demo d;
   d.file = file;
+  d.layout = k.layout;
   d.file_stem = fs::path(file).stem().string();
   d.name = name;
   d.index = index;
   const std::string where = d.where();
-  Handle demo(H5Gopen2(data, name.c_str(), H5P_DEFAULT), H5Gclose);
-  if (!demo.ok()) fail(where, "cannot open the demo group");
 
-  if (!find_instruction(data, demo.get(), &d.instruction))
-    fail(where,
-         "no language instruction (expected data/ attribute problem_info with "
-         "\"language_instruction\", or a language_instruction attribute)");
-  d.control_freq = opts.default_control_freq;
+  if (!find_instruction(data, demo, &d.instruction))
+    fail(where, k.layout == DataLayout::kAloha
+                    ? "no language instruction (expected a language_instruction attribute on "
+                      "the file's root)"
+                    : "no language instruction (expected data/ attribute problem_info with "
+                      "\"language_instruction\", or a language_instruction attribute)");
+  d.control_freq = k.default_freq;
   double f = 0;
-  if (find_control_freq(data, demo.get(), &f)) d.control_freq = f;
+  if (find_control_freq(data, demo, &f)) d.control_freq = f;
   if (opts.control_freq_override > 0) d.control_freq = opts.control_freq_override;
   if (!(d.control_freq > 0)) fail(where, "control frequency must be positive");
 
   int t = 0;
-  d.action_dim = read_float_matrix(demo.get(), "actions", where, &d.actions, &t);
-  if (t < 1) fail(where, "dataset 'actions' is empty");
+  d.action_dim = read_float_matrix(demo, k.actions, where, &d.actions, &t);
+  if (t < 1) fail(where, "dataset '" + k.actions + "' is empty");
   d.length = t;
-  check_finite(d.actions, d.action_dim, "actions", where);
+  check_finite(d.actions, d.action_dim, k.actions, where);
   if (cfg && d.action_dim != cfg->action_dim)
-    fail(where, "actions have " + std::to_string(d.action_dim) +
+    fail(where, k.actions + " have " + std::to_string(d.action_dim) +
                     " dimensions but the config's action_dim is " +
                     std::to_string(cfg->action_dim));
-  if (link_exists(demo.get(), "dones")) {
+  if (link_exists(demo, "dones")) {
     std::vector<float> dones;
     int n = 0;
-    read_float_matrix(demo.get(), "dones", where, &dones, &n);
+    read_float_matrix(demo, "dones", where, &dones, &n);
     if (n != t)
       fail(where, "dataset 'dones' has " + std::to_string(n) + " steps but actions has " +
                       std::to_string(t));
   }
-
-  // Proprio: the listed keys side by side, one row per step.
-  std::vector<std::vector<float>> parts;
-  std::vector<int> widths;
-  for (const auto& key : opts.proprio_keys) {
-    std::vector<float> v;
-    int rows = 0;
-    const int w = read_float_matrix(demo.get(), "obs/" + key, where, &v, &rows);
-    if (rows != t)
-      fail(where, "dataset 'obs/" + key + "' has " + std::to_string(rows) +
-                      " steps but actions has " + std::to_string(t));
-    check_finite(v, w, "obs/" + key, where);
-    parts.push_back(std::move(v));
-    widths.push_back(w);
-    d.proprio_dim += w;
-  }
-  if (cfg && d.proprio_dim != cfg->proprio_dim)
-    fail(where, "proprio (" + std::to_string(opts.proprio_keys.size()) + " keys) has " +
-                    std::to_string(d.proprio_dim) + " values but the config's proprio_dim is " +
-                    std::to_string(cfg->proprio_dim));
-  d.proprio.resize(static_cast<size_t>(t) * d.proprio_dim);
-  for (int s = 0; s < t; ++s) {
-    int off = 0;
-    for (size_t k = 0; k < parts.size(); ++k) {
-      std::copy_n(parts[k].data() + static_cast<size_t>(s) * widths[k], widths[k],
-                  d.proprio.data() + static_cast<size_t>(s) * d.proprio_dim + off);
-      off += widths[k];
-    }
-  }
-
-  if (cfg && static_cast<int>(opts.view_keys.size()) != cfg->n_views)
-    fail(where, std::to_string(opts.view_keys.size()) + " camera keys given but the config has " +
+  read_proprio(demo, k, where, t, cfg, &d);
+  if (cfg && static_cast<int>(k.views.size()) != cfg->n_views)
+    fail(where, std::to_string(k.views.size()) + " camera keys given but the config has " +
                     std::to_string(cfg->n_views) + " views");
-  for (const auto& key : opts.view_keys) read_images(demo.get(), key, where, t, cfg, &d);
+  for (const auto& key : k.views) read_images(demo, k.images + key, where, t, cfg, &d);
   return d;
 }
 
+// LIBERO's data/demo_<i> groups, in numeric order.
+std::vector<std::pair<int, std::string>> libero_demo_names(hid_t data, const std::string& path) {
+  H5G_info_t info;
+  if (H5Gget_info(data, &info) < 0) fail(path, "cannot list group 'data'");
+  std::vector<std::pair<int, std::string>> names;
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    char buf[256];
+    const ssize_t n =
+        H5Lget_name_by_idx(data, ".", H5_INDEX_NAME, H5_ITER_INC, i, buf, sizeof(buf), H5P_DEFAULT);
+    if (n < 0) fail(path, "cannot list group 'data' (truncated or corrupt file?)");
+    const int num = demo_number(buf);
+    if (num >= 0) names.emplace_back(num, buf);
+  }
+  if (names.empty()) fail(path, "group 'data' has no demo_<i> groups");
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
 }  // namespace
+
+const char* to_string(DataLayout layout) {
+  return layout == DataLayout::kAloha ? "aloha" : "libero";
+}
+
+std::vector<std::string> default_view_keys(DataLayout layout) {
+  if (layout == DataLayout::kAloha)
+    return {"cam_high", "cam_low", "cam_left_wrist", "cam_right_wrist"};
+  return {"agentview_rgb", "eye_in_hand_rgb"};
+}
+
+std::vector<std::string> default_proprio_keys(DataLayout layout) {
+  if (layout == DataLayout::kAloha) return {"qpos"};
+  return {"joint_states", "gripper_states"};
+}
 
 std::vector<std::string> expand_data_paths(const std::vector<std::string>& args) {
   std::vector<std::string> files;
@@ -331,27 +393,29 @@ std::vector<Demo> read_demo_file(const std::string& path, const DataOptions& opt
   if (H5Fis_hdf5(path.c_str()) <= 0) fail(path, "not an HDF5 file (or truncated)");
   Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!file.ok()) fail(path, "cannot open the HDF5 file (truncated or corrupt?)");
-  if (!link_exists(file.get(), "data")) fail(path, "missing group 'data'");
+  if (!link_exists(file.get(), "data")) {
+    if (!link_exists(file.get(), "observations") || !link_exists(file.get(), "action"))
+      fail(path, "neither LIBERO's layout (group 'data') nor ALOHA's (/observations and /action)");
+    // One ALOHA episode; a bad one is skipped like a bad LIBERO demo.
+    const LayoutKeys k = layout_keys(DataLayout::kAloha, opts);
+    try {
+      return {read_one(file.get(), file.get(), path, "demo_0", 0, k, opts, cfg)};
+    } catch (const DataError& e) {
+      if (!opts.skip_bad_demos) throw;
+      skipped->push_back(e.what());
+      fail(path, "no readable demo (1 skipped)");
+    }
+  }
   Handle data(H5Gopen2(file.get(), "data", H5P_DEFAULT), H5Gclose);
   if (!data.ok()) fail(path, "cannot open group 'data'");
-
-  H5G_info_t info;
-  if (H5Gget_info(data.get(), &info) < 0) fail(path, "cannot list group 'data'");
-  std::vector<std::pair<int, std::string>> names;
-  for (hsize_t i = 0; i < info.nlinks; ++i) {
-    char buf[256];
-    const ssize_t n = H5Lget_name_by_idx(data.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, buf,
-                                         sizeof(buf), H5P_DEFAULT);
-    if (n < 0) fail(path, "cannot list group 'data' (truncated or corrupt file?)");
-    const int num = demo_number(buf);
-    if (num >= 0) names.emplace_back(num, buf);
-  }
-  if (names.empty()) fail(path, "group 'data' has no demo_<i> groups");
-  std::sort(names.begin(), names.end());
+  const auto names = libero_demo_names(data.get(), path);
+  const LayoutKeys k = layout_keys(DataLayout::kLibero, opts);
   std::vector<Demo> demos;
   for (const auto& [num, name] : names) {
     try {
-      demos.push_back(read_one(data.get(), path, name, num, opts, cfg));
+      Handle demo(H5Gopen2(data.get(), name.c_str(), H5P_DEFAULT), H5Gclose);
+      if (!demo.ok()) fail(path + ":" + name, "cannot open the demo group");
+      demos.push_back(read_one(data.get(), demo.get(), path, name, num, k, opts, cfg));
     } catch (const DataError& e) {
       if (!opts.skip_bad_demos) throw;
       skipped->push_back(e.what());

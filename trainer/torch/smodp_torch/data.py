@@ -1,4 +1,6 @@
-"""Training samples from LIBERO-layout HDF5 files, in memory or streamed from disk.
+"""Training samples from HDF5 files in LIBERO's or ALOHA's layout (docs/data.md), in memory
+or streamed from disk. The layout is told apart per file: LIBERO's data/demo_<i> groups, or
+one ALOHA episode per file (/observations/{qpos, images/<camera>}, /action), read as demo_0.
 
 Both datasets share one `Index` (every (file, demo, step) of the data, as per-demo lengths
 plus a per-step skill id) and return the same sample for the same global index, so a run
@@ -24,6 +26,15 @@ from . import model as model_mod, text
 
 VIEWS = ("agentview_rgb", "eye_in_hand_rgb")
 PROPRIO_KEYS = ("joint_states", "gripper_states")
+ALOHA_VIEWS = ("cam_high", "cam_low", "cam_left_wrist", "cam_right_wrist")
+# Per layout: cameras, proprio keys, the actions dataset, where proprio and images live in a
+# demo's group, and the control frequency when the caller gives none.
+LAYOUTS = {
+    "libero": {"views": VIEWS, "proprio": PROPRIO_KEYS, "actions": "actions", "obs": "obs",
+               "images": "obs", "hz": 20.0},
+    "aloha": {"views": ALOHA_VIEWS, "proprio": ("qpos",), "actions": "action",
+              "obs": "observations", "images": "observations/images", "hz": 50.0},
+}
 INDEX_VERSION = 1
 INDEX_SUFFIX = ".smodp-index.json"
 STATS_FRAME_STRIDE = 4  # image statistics use every 4th frame of every demo
@@ -57,7 +68,23 @@ def open_h5(path, **kw):
         raise DataError(f"{path}: not a readable HDF5 file ({e})") from None
 
 
+def layout_of(f, path):
+    if "data" in f:
+        return "libero"
+    if "observations" in f and "action" in f:
+        return "aloha"
+    raise DataError(f"{path}: neither LIBERO's layout (group data/) nor ALOHA's "
+                    "(/observations and /action)")
+
+
+def demo_group(f, layout, name):
+    return f if layout == "aloha" else f["data"][name]
+
+
 def instruction(f):
+    if layout_of(f, f.filename) == "aloha":
+        raw = f.attrs.get("language_instruction", "")
+        return raw.decode() if isinstance(raw, bytes) else str(raw)
     raw = f["data"].attrs.get("problem_info")
     if raw is None and "problem_info" in f:
         raw = f["problem_info"][()]
@@ -96,8 +123,8 @@ def resize(frames, size):
 
 
 def demo_names(f, path):
-    if "data" not in f:
-        raise DataError(f"{path}: no group data/")
+    if layout_of(f, path) == "aloha":
+        return ["demo_0"]
     names = [k for k in f["data"].keys() if k.startswith("demo_")]
     try:
         return sorted(names, key=lambda k: int(k.split("_")[-1]))
@@ -146,11 +173,13 @@ def _file_key(path):
 
 
 def scan_file(path, views, image_size):
-    """One pass over a file: validates every demo and returns its lengths, shapes,
+    """One pass over a file: validates every demo and returns its layout, lengths, shapes,
     instruction and partial statistics (proprio/action moments, image moments at
     `image_size` over `views`)."""
     out = {"demos": [], "proprio": None, "action_min": None, "action_max": None, "images": {}}
     with open_h5(path) as f:
+        layout = out["layout"] = layout_of(f, path)
+        lay = LAYOUTS[layout]
         out["instruction"] = instruction(f)
         names = demo_names(f, path)
         if not names:
@@ -158,30 +187,30 @@ def scan_file(path, views, image_size):
         img = None
         for name in names:
             where = f"{path}:{name}"
-            g = f["data"][name]
-            obs = _get(g, "obs", where)
-            actions = np.asarray(_get(g, "actions", where), dtype=np.float32)
+            g = demo_group(f, layout, name)
+            akey = lay["actions"]
+            actions = np.asarray(_get(g, akey, where), dtype=np.float32)
             if actions.ndim != 2 or actions.shape[0] == 0:
-                raise DataError(f"{where}: actions must be [T, A] with T > 0, got {actions.shape}")
+                raise DataError(f"{where}: {akey} must be [T, A] with T > 0, got {actions.shape}")
             T = actions.shape[0]
             parts = []
-            for k in PROPRIO_KEYS:
-                a = np.asarray(_get(obs, k, where))
+            for k in lay["proprio"]:
+                a = np.asarray(_get(g, f"{lay['obs']}/{k}", where))
                 if a.ndim != 2 or a.shape[0] != T:
-                    raise DataError(f"{where}: obs/{k} has shape {a.shape}, expected [{T}, n]")
+                    raise DataError(f"{where}: {lay['obs']}/{k} has shape {a.shape}, expected [{T}, n]")
                 parts.append(a)
             proprio = np.concatenate(parts, 1).astype(np.float32)
-            for key, a in (("actions", actions), ("obs/" + "+".join(PROPRIO_KEYS), proprio)):
+            for key, a in ((akey, actions), (lay["obs"] + "/" + "+".join(lay["proprio"]), proprio)):
                 bad = np.argwhere(~np.isfinite(a))
                 if len(bad):
                     raise DataError(f"{where}: {key} is not finite at step {bad[0][0]}, "
                                     f"column {bad[0][1]}")
             shapes = []
             for v in views:
-                ds = _get(obs, v, where)
+                ds = _get(g, f"{lay['images']}/{v}", where)
                 if ds.dtype != np.uint8 or ds.ndim != 4 or ds.shape[3] != 3 or ds.shape[0] != T:
-                    raise DataError(f"{where}: obs/{v} is {ds.dtype} {ds.shape}, expected uint8 "
-                                    f"[{T}, h, w, 3]")
+                    raise DataError(f"{where}: {lay['images']}/{v} is {ds.dtype} {ds.shape}, "
+                                    f"expected uint8 [{T}, h, w, 3]")
                 shapes.append(list(ds.shape[1:3]))
                 for s in range(0, T, SCAN_FRAMES * STATS_FRAME_STRIDE):
                     e = min(T, s + SCAN_FRAMES * STATS_FRAME_STRIDE)
@@ -195,6 +224,11 @@ def scan_file(path, views, image_size):
             out["action_max"] = hi if out["action_max"] is None else np.maximum(out["action_max"], hi)
     out["images"][f"{','.join(views)}@{image_size}"] = img
     return out
+
+
+def file_layout(path):
+    with open_h5(path) as f:
+        return layout_of(f, path)
 
 
 def _cache_path(path):
@@ -223,7 +257,7 @@ def load_or_scan(path, views, image_size, log=None):
     if cached is not None:  # same file, another resolution: keep the other entries
         for k, v in cached["images"].items():
             s["images"].setdefault(k, _dec(v))
-    enc = {"key": key, "instruction": s["instruction"], "demos": s["demos"],
+    enc = {"key": key, "layout": s["layout"], "instruction": s["instruction"], "demos": s["demos"],
            "proprio": _enc(s["proprio"]), "action_min": s["action_min"].tolist(),
            "action_max": s["action_max"].tolist(),
            "images": {k: _enc(v) for k, v in s["images"].items()}}
@@ -239,7 +273,8 @@ def load_or_scan(path, views, image_size, log=None):
 
 
 def _decode_scan(c):
-    return {"instruction": c["instruction"], "demos": c["demos"], "proprio": _dec(c["proprio"]),
+    return {"layout": c.get("layout", "libero"), "instruction": c["instruction"],
+            "demos": c["demos"], "proprio": _dec(c["proprio"]),
             "action_min": np.array(c["action_min"], dtype=np.float32),
             "action_max": np.array(c["action_max"], dtype=np.float32),
             "images": {k: _dec(v) for k, v in c["images"].items()}}
@@ -252,19 +287,26 @@ class Index:
     d = the last demo with starts[d] <= i; demos in sorted file order, numeric demo order.
     Holds O(demos) metadata, a 4-byte skill id per step and the embedding tables."""
 
-    def __init__(self, cfg, files, annotations, hz, log=None):
+    def __init__(self, cfg, files, annotations, hz=None, log=None):
+        """hz: the control frequency of the annotations' seconds; None: each file's layout's
+        (LIBERO 20 Hz, ALOHA 50 Hz)."""
         self.cfg = cfg
-        views = VIEWS[:cfg.n_views]
-        if len(views) < cfg.n_views:
-            raise DataError(f"the config needs {cfg.n_views} views, the layout has {len(VIEWS)}")
         self.files = list(files)
-        self.views = views
+        self.layouts, self.views = [], []  # per file
         self.demos = []  # (file index, demo name, T, goal id)
         goals, labels, label_id = [], [], {}
         step_skill, lengths = [], []
         img = prop = None
         amin = amax = None
         for fi, path in enumerate(self.files):
+            layout = file_layout(path)
+            views = LAYOUTS[layout]["views"][:cfg.n_views]
+            if len(views) < cfg.n_views:
+                raise DataError(f"{path}: the config needs {cfg.n_views} views, {layout}'s "
+                                f"layout has {len(LAYOUTS[layout]['views'])} cameras")
+            self.layouts.append(layout)
+            self.views.append(views)
+            file_hz = hz if hz else LAYOUTS[layout]["hz"]
             s = load_or_scan(path, views, cfg.image_size, log)
             stem = os.path.splitext(os.path.basename(path))[0]
             instr = s["instruction"]
@@ -281,7 +323,7 @@ class Index:
                 T = d["T"]
                 ids = np.empty(T, dtype=np.int32)
                 for t in range(T):
-                    lab = skill_at(ann, t / hz, instr)
+                    lab = skill_at(ann, t / file_hz, instr)
                     if lab not in label_id:
                         label_id[lab] = len(labels)
                         labels.append(lab)
@@ -348,13 +390,15 @@ class MemoryDataset(_Base):
         cfg = index.cfg
         self.data = []
         for fi, name, T, _ in index.demos:
+            lay = LAYOUTS[index.layouts[fi]]
             with open_h5(index.files[fi]) as f:
-                g = f["data"][name]
-                views = [resize(np.asarray(g["obs"][v]), cfg.image_size) for v in index.views]
-                proprio = np.concatenate([np.asarray(g["obs"][k]) for k in PROPRIO_KEYS], 1)
+                g = demo_group(f, index.layouts[fi], name)
+                views = [resize(np.asarray(g[lay["images"]][v]), cfg.image_size)
+                         for v in index.views[fi]]
+                proprio = np.concatenate([np.asarray(g[lay["obs"]][k]) for k in lay["proprio"]], 1)
                 self.data.append({"images": np.stack(views),  # [V, T, S, S, 3]
                                   "proprio": proprio.astype(np.float32),
-                                  "actions": np.asarray(g["actions"], dtype=np.float32)})
+                                  "actions": np.asarray(g[lay["actions"]], dtype=np.float32)})
 
     def memory_stats(self):
         """The statistics computed from the arrays in memory, as the trainer did before the
@@ -412,14 +456,15 @@ class StreamDataset(_Base):
         cfg = ix.cfg
         d, t = ix.locate(i)
         fi, name, T, _ = ix.demos[d]
-        g = self._file(fi)["data"][name]
+        lay = LAYOUTS[ix.layouts[fi]]
+        g = demo_group(self._file(fi), ix.layouts[fi], name)
         fs = frame_steps(t, cfg.n_frames)
         views = []
-        for v in ix.views:
-            run = g["obs"][v][fs[0]:t + 1]  # one contiguous read covers the history
+        for v in ix.views[fi]:
+            run = g[lay["images"]][v][fs[0]:t + 1]  # one contiguous read covers the history
             views.append(resize(run[np.array(fs) - fs[0]], cfg.image_size))
-        proprio = np.concatenate([g["obs"][k][t] for k in PROPRIO_KEYS]).astype(np.float32)
-        a = np.asarray(g["actions"][t:min(t + cfg.horizon, T)], dtype=np.float32)
+        proprio = np.concatenate([g[lay["obs"]][k][t] for k in lay["proprio"]]).astype(np.float32)
+        a = np.asarray(g[lay["actions"]][t:min(t + cfg.horizon, T)], dtype=np.float32)
         if a.shape[0] != min(cfg.horizon, T - t):
             raise DataError(f"{ix.files[fi]}:{name}: actions shorter than indexed (file changed?)")
         actions = a[np.array(chunk_steps(t, T, cfg.horizon)) - t]

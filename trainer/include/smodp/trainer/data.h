@@ -1,5 +1,8 @@
-// Demonstrations in LIBERO's HDF5 layout (docs/data.md): one file holds the group
-// data/ with demos data/demo_<i>/{obs/<camera>, obs/<proprio keys>, actions, dones}.
+// Demonstrations in HDF5 (docs/data.md), in either of two layouts, told apart per file:
+// - LIBERO's: one file holds the group data/ with demos
+//   data/demo_<i>/{obs/<camera>, obs/<proprio keys>, actions, dones};
+// - ALOHA's: one file is one episode, /observations/{qpos, qvel, images/<camera>} and /action
+//   at the root. Its demo is named demo_0, so its annotation key is "<file stem>/demo_0".
 //
 // Everything is read into memory once (uint8 images, float proprio and actions), so sampling
 // a batch never touches the disk.
@@ -22,14 +25,22 @@ struct DataError : std::runtime_error {
 
 inline constexpr double kDefaultControlFreq = 20.0;
 
+inline constexpr double kAlohaControlFreq = 50.0;
+
+enum class DataLayout { kLibero, kAloha };
+const char* to_string(DataLayout layout);
+
 struct DataOptions {
-  // obs/ keys of the cameras, in view order (view 0 first). LIBERO's two cameras by default;
-  // ALOHA-style robots list theirs (e.g. cam_high, cam_low, cam_left_wrist, cam_right_wrist).
-  std::vector<std::string> view_keys = {"agentview_rgb", "eye_in_hand_rgb"};
-  // obs/ keys concatenated (in order) into the proprio vector; each (T, n) or (T,).
-  std::vector<std::string> proprio_keys = {"joint_states", "gripper_states"};
-  // Used when a file does not state its control frequency.
-  double default_control_freq = kDefaultControlFreq;
+  // Camera keys, in view order (view 0 first): under obs/ (LIBERO) or observations/images/
+  // (ALOHA). Empty: the layout's own cameras, LIBERO's agentview_rgb and eye_in_hand_rgb or
+  // ALOHA's cam_high, cam_low, cam_left_wrist and cam_right_wrist.
+  std::vector<std::string> view_keys;
+  // Keys concatenated (in order) into the proprio vector, each (T, n) or (T,), under obs/ or
+  // observations/. Empty: LIBERO's joint_states and gripper_states, or ALOHA's qpos.
+  std::vector<std::string> proprio_keys;
+  // Used when a file does not state its control frequency; 0: the layout's (LIBERO 20 Hz,
+  // ALOHA 50 Hz).
+  double default_control_freq = 0.0;
   // > 0: use this frequency for every file, whatever the file says.
   double control_freq_override = 0.0;
   // Large real datasets have a few broken episodes: leave out a demo (or a whole file) that
@@ -37,8 +48,13 @@ struct DataOptions {
   bool skip_bad_demos = false;
 };
 
+// The cameras and proprio keys a layout uses when DataOptions leaves them empty.
+std::vector<std::string> default_view_keys(DataLayout layout);
+std::vector<std::string> default_proprio_keys(DataLayout layout);
+
 struct Demo {
-  std::string file;         // path of the HDF5 file
+  std::string file;  // path of the HDF5 file
+  DataLayout layout = DataLayout::kLibero;
   std::string file_stem;    // file name without directory and extension
   std::string name;         // "demo_<i>"
   int index = 0;            // i

@@ -73,11 +73,12 @@ void write_annotation_file(const AnnotationFile& file, const std::string& path);
 
 // One demonstration as the annotator sees it: only the metadata; frames are read on demand.
 struct DemoInfo {
-  std::string file;  // HDF5 path
-  std::string key;   // "<file stem>/demo_<i>"
-  std::string name;  // "demo_<i>"
-  int index = 0;     // i
-  std::string task;  // the instruction, or the file stem if the file has none
+  std::string file;    // HDF5 path
+  std::string key;     // "<file stem>/demo_<i>"
+  std::string name;    // "demo_<i>" (an ALOHA episode file is one demo, demo_0)
+  int index = 0;       // i
+  std::string images;  // path of the camera's dataset in the file
+  std::string task;    // the instruction, or the file stem if the file has none
   std::string instruction;
   std::vector<std::string> objects;  // from the file's BDDL problem, if it carries one
   int length = 0;                    // T
@@ -85,10 +86,14 @@ struct DemoInfo {
   double control_freq = 20.0;
 };
 
+// Files in LIBERO's layout (data/demo_<i>/obs/<camera>) or ALOHA's (one episode per file,
+// /observations/images/<camera>), told apart per file (docs/data.md).
 struct DemoReadOptions {
-  std::string camera = "agentview_rgb";  // obs/ key of the frames sent to the model
-  double default_control_freq = 20.0;    // when the file does not state one
-  double control_freq_override = 0.0;    // > 0: used whatever the file says
+  // The camera whose frames are sent to the model; empty: the layout's (LIBERO agentview_rgb,
+  // ALOHA cam_high).
+  std::string camera;
+  double default_control_freq = 0.0;   // when the file does not state one; 0: LIBERO 20, ALOHA 50
+  double control_freq_override = 0.0;  // > 0: used whatever the file says
 };
 
 // --data arguments: directories contribute every *.hdf5 / *.h5 inside (sorted), files
