@@ -36,6 +36,18 @@ void write_string_attr(hid_t obj, const char* name, const std::string& value) {
   H5Tclose(type);
 }
 
+// Camera `v` of demo `d`: T frames of S x S RGB with fixture_pixel's values.
+void write_images(hid_t loc, const std::string& key, int d, int v, int T, int S) {
+  std::vector<uint8_t> img(static_cast<size_t>(T) * S * S * 3);
+  for (int t = 0; t < T; ++t)
+    for (int y = 0; y < S; ++y)
+      for (int x = 0; x < S; ++x)
+        for (int c = 0; c < 3; ++c)
+          img[((static_cast<size_t>(t) * S + y) * S + x) * 3 + c] = fixture_pixel(d, v, t, y, x, c);
+  write_dataset(loc, key.c_str(), H5T_NATIVE_UINT8, {hsize_t(T), hsize_t(S), hsize_t(S), 3},
+                img.data());
+}
+
 }  // namespace
 
 void write_fixture(const std::string& path, const FixtureOptions& o) {
@@ -70,15 +82,7 @@ void write_fixture(const std::string& path, const FixtureOptions& o) {
     for (int v = 0; v < 2; ++v) {
       const std::string key = v == 0 ? "obs/agentview_rgb" : "obs/eye_in_hand_rgb";
       if (!want(key)) continue;
-      std::vector<uint8_t> img(static_cast<size_t>(T) * S * S * 3);
-      for (int t = 0; t < T; ++t)
-        for (int y = 0; y < S; ++y)
-          for (int x = 0; x < S; ++x)
-            for (int c = 0; c < 3; ++c)
-              img[((static_cast<size_t>(t) * S + y) * S + x) * 3 + c] =
-                  fixture_pixel(d, v, t, y, x, c);
-      write_dataset(demo, key.c_str(), H5T_NATIVE_UINT8, {hsize_t(T), hsize_t(S), hsize_t(S), 3},
-                    img.data());
+      write_images(demo, key, d, v, T, S);
     }
     // LIBERO stores low-dimensional data as float64.
     const int jt = (di == 0 && o.short_key_steps >= 0) ? o.short_key_steps : T;
@@ -117,15 +121,7 @@ void write_aloha_fixture(const std::string& path, int episode, const FixtureOpti
   for (int v = 0; v < 4; ++v) {
     const std::string key = std::string("observations/images/") + cams[v];
     if (!want(key)) continue;
-    std::vector<uint8_t> img(static_cast<size_t>(T) * S * S * 3);
-    for (int t = 0; t < T; ++t)
-      for (int y = 0; y < S; ++y)
-        for (int x = 0; x < S; ++x)
-          for (int c = 0; c < 3; ++c)
-            img[((static_cast<size_t>(t) * S + y) * S + x) * 3 + c] =
-                fixture_pixel(d, v, t, y, x, c);
-    write_dataset(file, key.c_str(), H5T_NATIVE_UINT8, {hsize_t(T), hsize_t(S), hsize_t(S), 3},
-                  img.data());
+    write_images(file, key, d, v, T, S);
   }
   std::vector<float> qpos(static_cast<size_t>(T) * 14), qvel(qpos.size()), act(qpos.size());
   for (int t = 0; t < T; ++t)
