@@ -193,8 +193,9 @@ Suite make_suite(const std::string& name) {
     }
   } else if (name == "long") {
     for (int i = 0; i < kLong; ++i) {
+      // Two goals on one object cannot both hold: the second goal's object must differ.
       auto a = multi[(2 * i) % kMulti], b = multi[(2 * i + 1) % kMulti];
-      if (a.first == b.first) b = multi[(2 * i + 3) % kMulti];
+      for (int k = 2 * i + 3; a.first == b.first; ++k) b = multi[k % kMulti];
       s.tasks.push_back(make_task({a, b}, 3000 + i, 560));
     }
   } else {

@@ -168,10 +168,22 @@ TEST(Expert, SolvesMultiTasks) {
   EXPECT_EQ(ok, n);
 }
 
+// Every `long` task is solvable: the expert (whose failures the collector replaces with other
+// states) solves most of its first evaluation states.
 TEST(Expert, SolvesLongTasks) {
   const auto s = make_suite("long");
-  for (size_t t = 0; t < 3; ++t)
-    EXPECT_TRUE(run_expert(s, static_cast<int>(t), 0)) << s.tasks[t].name;
+  for (size_t t = 0; t < s.tasks.size(); ++t) {
+    int solved = 0;
+    for (int state = 0; state < 6; ++state) solved += run_expert(s, static_cast<int>(t), state);
+    EXPECT_GE(solved, 4) << s.tasks[t].name;  // measured: 7 to 10 of the first 10 states
+  }
+}
+
+// Each goal of a `long` task moves its own object: two goals on one object could never hold
+// at once, and such a task could not be solved (nor collected) at all.
+TEST(Suites, LongGoalsMoveDifferentObjects) {
+  for (const auto& t : make_suite("long").tasks)
+    EXPECT_NE(t.goals[0].object, t.goals[1].object) << t.name;
 }
 
 // Demonstrations record the expert's command and execute it with the motion noise: two seeds
