@@ -195,15 +195,17 @@ void read_attributes(hid_t data, hid_t demo, const std::string& where, const std
   if (!(d->control_freq > 0)) fail(where, "control frequency must be positive");
 }
 
-// One ALOHA episode: the file is demo_0.
+// One ALOHA episode: named after its file, its task after its folder (one per task), so its
+// key is "<folder>/episode_<i>".
 DemoInfo aloha_episode(hid_t file, const std::string& path, const DemoReadOptions& opts) {
   DemoInfo d;
   d.file = path;
-  d.name = "demo_0";
-  const std::string stem = fs::path(path).stem().string();
-  d.key = stem + "/demo_0";
+  d.name = fs::path(path).stem().string();
+  std::string stem = fs::path(path).parent_path().filename().string();
+  if (stem.empty()) stem = ".";
+  d.key = stem + "/" + d.name;
   d.images = "observations/images/" + (opts.camera.empty() ? "cam_high" : opts.camera);
-  const std::string where = path + ":demo_0";
+  const std::string where = path + ":" + d.name;
   check_images(file, where, &d);
   read_attributes(file, file, where, stem, 50.0, opts, &d);
   return d;
@@ -259,11 +261,17 @@ std::vector<std::string> expand_demo_paths(const std::vector<std::string>& args)
     std::error_code ec;
     if (fs::is_directory(a, ec)) {
       std::vector<std::string> in_dir;
-      for (const auto& e : fs::directory_iterator(a)) {
-        const std::string ext = e.path().extension().string();
-        if (e.is_regular_file() && (ext == ".hdf5" || ext == ".h5"))
-          in_dir.push_back(e.path().string());
-      }
+      auto add_files = [&](const fs::path& dir) {
+        for (const auto& e : fs::directory_iterator(dir)) {
+          const std::string ext = e.path().extension().string();
+          if (e.is_regular_file() && (ext == ".hdf5" || ext == ".h5"))
+            in_dir.push_back(e.path().string());
+        }
+      };
+      add_files(a);
+      // ALOHA's datasets: one folder of episode files per task.
+      for (const auto& e : fs::directory_iterator(a))
+        if (e.is_directory()) add_files(e.path());
       std::sort(in_dir.begin(), in_dir.end());
       out.insert(out.end(), in_dir.begin(), in_dir.end());
     } else if (fs::is_regular_file(a, ec)) {

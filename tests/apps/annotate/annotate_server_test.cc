@@ -378,12 +378,14 @@ TEST_F(AnnotateServer, ReadsFramesStrided) {
 // ALOHA's layout: one episode per file, listed as demo_0 at 50 Hz, frames from cam_high
 // unless another camera is named.
 TEST_F(AnnotateServer, ListsAlohaEpisodes) {
-  const std::string ep = (dir_ / "episode_4.hdf5").string();
+  std::filesystem::create_directories(dir_ / "aloha" / "hand_over");
+  const std::string ep = (dir_ / "aloha" / "hand_over" / "episode_4.hdf5").string();
   annotate_test::write_aloha_fixture({ep, "hand over the red cube", {30}, 8, 0, ""});
+  ASSERT_EQ(expand_demo_paths({(dir_ / "aloha").string()}), std::vector<std::string>{ep});
   const auto demos = list_demos({ep, bowl_}, DemoReadOptions{});
   ASSERT_EQ(demos.size(), 4u);
   const DemoInfo& d = demos[0];
-  EXPECT_EQ(d.key, "episode_4/demo_0");
+  EXPECT_EQ(d.key, "hand_over/episode_4");
   EXPECT_EQ(d.task, "hand over the red cube");
   EXPECT_EQ(d.length, 30);
   EXPECT_EQ(d.image_size, 8);

@@ -218,20 +218,23 @@ TEST(Hdf5Demos, MissingInstructionGroupOrDemos) {
             std::string::npos);
 }
 
-// ALOHA's layout: one episode per file, read as demo_0 of that file, four cameras, qpos as
-// proprio, 50 Hz; the `aloha` config takes it as it is.
+// ALOHA's layout: one episode per file in a folder per task (found one level below a --data
+// directory), keyed "<folder>/episode_<i>", four cameras, qpos as proprio, 50 Hz; the `aloha`
+// config takes it as it is.
 TEST(Hdf5Demos, ReadsAlohaEpisodes) {
   const std::string dir = test::temp_dir("aloha");
+  std::filesystem::create_directories(dir + "/hand_over");
   FixtureOptions o;
   o.steps = 12;
   for (int e : {0, 1})
-    test::write_aloha_fixture(dir + "/episode_" + std::to_string(e) + ".hdf5", e, o);
+    test::write_aloha_fixture(dir + "/hand_over/episode_" + std::to_string(e) + ".hdf5", e, o);
   const auto cfg = models::load_config("aloha");
   const auto demos = read_demos(expand_data_paths({dir}), DataOptions{}, &cfg);
   ASSERT_EQ(demos.size(), 2u);
   const Demo& d = demos[1];
   EXPECT_EQ(d.layout, DataLayout::kAloha);
-  EXPECT_EQ(d.key(), "episode_1/demo_0");
+  EXPECT_EQ(d.key(), "hand_over/episode_1");
+  EXPECT_EQ(d.index, 1);
   EXPECT_EQ(d.instruction, o.instruction);
   EXPECT_DOUBLE_EQ(d.control_freq, kAlohaControlFreq);
   ASSERT_EQ(d.length, 12);
@@ -251,7 +254,7 @@ TEST(Hdf5Demos, ReadsAlohaEpisodes) {
   DataOptions opts;
   opts.view_keys = {"cam_left_wrist"};
   opts.proprio_keys = {"qpos", "qvel"};
-  const Demo one = read_demo_file(dir + "/episode_0.hdf5", opts)[0];
+  const Demo one = read_demo_file(dir + "/hand_over/episode_0.hdf5", opts)[0];
   ASSERT_EQ(one.n_views(), 1);
   EXPECT_EQ(one.image(0, 2)[0], test::fixture_pixel(0, 2, 2, 0, 0, 0));
   EXPECT_EQ(one.proprio_dim, 28);

@@ -76,16 +76,16 @@ def check_aloha(tmp):
     """ALOHA episodes: one demo per file, four cameras, qpos as proprio, annotations at 50 Hz;
     in memory and streamed alike."""
     d = os.path.join(tmp, "aloha")
-    os.makedirs(d)
+    os.makedirs(os.path.join(d, "hand_over"))
     for e, T in enumerate((12, 9)):
-        write_aloha(os.path.join(d, f"episode_{e}.hdf5"), T, seed=e)
+        write_aloha(os.path.join(d, "hand_over", f"episode_{e}.hdf5"), T, seed=e)
     cfg = config.from_dict(dict(common.variant("tiny", "block", "skill", n_frames=2),
                                 n_views=4, proprio_dim=14, action_dim=14, image_size=32))
-    ann = {"episode_1/demo_0": {"task_skill_count": 2, "skill_details": [
+    ann = {"hand_over/episode_1": {"task_skill_count": 2, "skill_details": [
         {"skill_number": 1, "temporal_boundary": [0.0, 0.1], "description": "pick up red cube"},
         {"skill_number": 2, "temporal_boundary": [0.1, 0.18], "description": "hand over red cube"}]}}
     ix = data.Index(cfg, data.data_files([d]), ann)
-    assert ix.layouts == ["aloha", "aloha"] and [x[1] for x in ix.demos] == ["demo_0", "demo_0"]
+    assert ix.layouts == ["aloha", "aloha"] and [x[1] for x in ix.demos] == ["episode_0", "episode_1"]
     assert len(ix) == 21 and ix.views[0] == data.ALOHA_VIEWS
     lab = [ix.labels[s] for s in ix.step_skill[12:21]]
     # 50 Hz: steps 0-5 are within [0, 0.1] s, steps 6-8 in the second skill.
@@ -96,10 +96,11 @@ def check_aloha(tmp):
         assert m["images"].shape == (4 * 2, 32, 32, 3) and m["proprio"].shape == (14,)
         for k in m:
             assert np.array_equal(s[k], m[k]), (i, k)
-    write_aloha(os.path.join(d, "episode_2.hdf5"), 5, drop="observations/images/cam_low")
-    expect_error(lambda: data.Index(cfg, data.data_files([d]), ann), "episode_2.hdf5:demo_0",
+    bad = os.path.join(d, "hand_over", "episode_2.hdf5")
+    write_aloha(bad, 5, drop="observations/images/cam_low")
+    expect_error(lambda: data.Index(cfg, data.data_files([d]), ann), "episode_2.hdf5:episode_2",
                  "observations/images", "cam_low")
-    write_aloha(os.path.join(d, "episode_2.hdf5"), 5, drop="action")
+    write_aloha(bad, 5, drop="action")
     expect_error(lambda: data.Index(cfg, data.data_files([d]), ann), "episode_2.hdf5",
                  "nor ALOHA's")
     print(f"aloha: {len(ix)} samples in {len(ix.demos)} episodes, in memory = streamed")

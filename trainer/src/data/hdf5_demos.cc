@@ -324,6 +324,21 @@ Demo read_one(hid_t data, hid_t demo, const std::string& file, const std::string
   return d;
 }
 
+// ALOHA's episode_<i>.hdf5: i, or 0 for another name.
+int episode_number(const std::string& stem) {
+  const std::string prefix = "episode_";
+  if (stem.rfind(prefix, 0) != 0) return 0;
+  const int n = demo_number("demo_" + stem.substr(prefix.size()));
+  return n < 0 ? 0 : n;
+}
+
+// ALOHA keeps one folder of episode files per task: the folder's name is the task, as LIBERO's
+// file stem is.
+std::string aloha_task_of(const std::string& path) {
+  const std::string dir = fs::path(path).parent_path().filename().string();
+  return dir.empty() ? std::string(".") : dir;
+}
+
 // LIBERO's data/demo_<i> groups, in numeric order.
 std::vector<std::pair<int, std::string>> libero_demo_names(hid_t data, const std::string& path) {
   H5G_info_t info;
@@ -365,11 +380,17 @@ std::vector<std::string> expand_data_paths(const std::vector<std::string>& args)
     std::error_code ec;
     if (fs::is_directory(a, ec)) {
       std::vector<std::string> found;
-      for (const auto& e : fs::directory_iterator(a)) {
-        const auto ext = e.path().extension().string();
-        if (e.is_regular_file() && (ext == ".hdf5" || ext == ".h5"))
-          found.push_back(e.path().string());
-      }
+      auto add_files = [&](const fs::path& dir) {
+        for (const auto& e : fs::directory_iterator(dir)) {
+          const auto ext = e.path().extension().string();
+          if (e.is_regular_file() && (ext == ".hdf5" || ext == ".h5"))
+            found.push_back(e.path().string());
+        }
+      };
+      add_files(a);
+      // ALOHA's datasets: one folder of episode files per task.
+      for (const auto& e : fs::directory_iterator(a))
+        if (e.is_directory()) add_files(e.path());
       if (found.empty()) throw DataError(a + ": no *.hdf5 or *.h5 files in this directory");
       std::sort(found.begin(), found.end());
       files.insert(files.end(), found.begin(), found.end());
@@ -399,7 +420,10 @@ std::vector<Demo> read_demo_file(const std::string& path, const DataOptions& opt
     // One ALOHA episode; a bad one is skipped like a bad LIBERO demo.
     const LayoutKeys k = layout_keys(DataLayout::kAloha, opts);
     try {
-      return {read_one(file.get(), file.get(), path, "demo_0", 0, k, opts, cfg)};
+      const std::string stem = fs::path(path).stem().string();
+      Demo d = read_one(file.get(), file.get(), path, stem, episode_number(stem), k, opts, cfg);
+      d.file_stem = aloha_task_of(path);
+      return {std::move(d)};
     } catch (const DataError& e) {
       if (!opts.skip_bad_demos) throw;
       skipped->push_back(e.what());

@@ -1,6 +1,7 @@
 """Training samples from HDF5 files in LIBERO's or ALOHA's layout (docs/data.md), in memory
 or streamed from disk. The layout is told apart per file: LIBERO's data/demo_<i> groups, or
-one ALOHA episode per file (/observations/{qpos, images/<camera>}, /action), read as demo_0.
+one ALOHA episode per file (/observations/{qpos, images/<camera>}, /action) in a folder per
+task, keyed "<folder>/episode_<i>" as LIBERO's demos are "<file stem>/demo_<i>".
 
 Both datasets share one `Index` (every (file, demo, step) of the data, as per-demo lengths
 plus a per-step skill id) and return the same sample for the same global index, so a run
@@ -47,10 +48,13 @@ class DataError(ValueError):
 
 
 def data_files(paths):
+    """Files, and the *.hdf5 / *.h5 of directories and of their immediate subdirectories
+    (ALOHA's folders per task), sorted per directory."""
     out = []
     for p in paths:
         if os.path.isdir(p):
-            out += sorted(glob.glob(os.path.join(p, "*.hdf5")) + glob.glob(os.path.join(p, "*.h5")))
+            out += sorted(f for pat in ("*.hdf5", "*.h5", "*/*.hdf5", "*/*.h5")
+                          for f in glob.glob(os.path.join(p, pat)))
         elif os.path.exists(p):
             out.append(p)
         else:
@@ -123,8 +127,8 @@ def resize(frames, size):
 
 
 def demo_names(f, path):
-    if layout_of(f, path) == "aloha":
-        return ["demo_0"]
+    if layout_of(f, path) == "aloha":  # the episode: named after its file
+        return [os.path.splitext(os.path.basename(path))[0]]
     names = [k for k in f["data"].keys() if k.startswith("demo_")]
     try:
         return sorted(names, key=lambda k: int(k.split("_")[-1]))
@@ -308,7 +312,9 @@ class Index:
             self.views.append(views)
             file_hz = hz if hz else LAYOUTS[layout]["hz"]
             s = load_or_scan(path, views, cfg.image_size, log)
-            stem = os.path.splitext(os.path.basename(path))[0]
+            # The task's name in annotation keys: LIBERO's file stem, ALOHA's folder.
+            stem = (os.path.basename(os.path.dirname(os.path.abspath(path))) if layout == "aloha"
+                    else os.path.splitext(os.path.basename(path))[0])
             instr = s["instruction"]
             goals.append(text.lexical_embedding(instr or stem, cfg.text_dim))
             for d in s["demos"]:

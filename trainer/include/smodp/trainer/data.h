@@ -2,7 +2,9 @@
 // - LIBERO's: one file holds the group data/ with demos
 //   data/demo_<i>/{obs/<camera>, obs/<proprio keys>, actions, dones};
 // - ALOHA's: one file is one episode, /observations/{qpos, qvel, images/<camera>} and /action
-//   at the root. Its demo is named demo_0, so its annotation key is "<file stem>/demo_0".
+//   at the root, one folder of episode files per task. The demo is named after the file
+//   ("episode_<i>") and its task after the folder, so its annotation key is
+//   "<folder>/episode_<i>".
 //
 // Everything is read into memory once (uint8 images, float proprio and actions), so sampling
 // a batch never touches the disk.
@@ -55,8 +57,8 @@ std::vector<std::string> default_proprio_keys(DataLayout layout);
 struct Demo {
   std::string file;  // path of the HDF5 file
   DataLayout layout = DataLayout::kLibero;
-  std::string file_stem;    // file name without directory and extension
-  std::string name;         // "demo_<i>"
+  std::string file_stem;    // file name without directory and extension (ALOHA: the folder's)
+  std::string name;         // "demo_<i>" (ALOHA: the file stem, "episode_<i>")
   int index = 0;            // i
   std::string instruction;  // problem_info["language_instruction"]
   double control_freq = kDefaultControlFreq;
@@ -68,7 +70,8 @@ struct Demo {
   std::vector<float> proprio;               // [T][P]
   std::vector<float> actions;               // [T][A]
 
-  // The key of this demo in an annotation file: "<file stem>/demo_<i>".
+  // The key of this demo in an annotation file: "<file stem>/demo_<i>" (ALOHA:
+  // "<folder>/episode_<i>").
   std::string key() const { return file_stem + "/" + name; }
   // "<file>:demo_<i>" for error messages.
   std::string where() const { return file + ":" + name; }
@@ -78,8 +81,8 @@ struct Demo {
   int n_views() const { return static_cast<int>(views.size()); }
 };
 
-// --data arguments: a directory contributes every *.hdf5 / *.h5 inside it (not recursive),
-// a file itself. The result is sorted, so the sample order does not depend on the order the
+// --data arguments: a directory contributes every *.hdf5 / *.h5 inside it and inside its
+// immediate subdirectories (ALOHA's folders per task), a file itself. The result is sorted, so the sample order does not depend on the order the
 // file system lists a directory in. Throws DataError if a path does not exist or nothing is
 // found.
 std::vector<std::string> expand_data_paths(const std::vector<std::string>& args);

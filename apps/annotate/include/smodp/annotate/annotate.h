@@ -96,8 +96,8 @@ struct DemoReadOptions {
   double control_freq_override = 0.0;  // > 0: used whatever the file says
 };
 
-// --data arguments: directories contribute every *.hdf5 / *.h5 inside (sorted), files
-// themselves. Throws AnnotateError if a path is missing or nothing is found.
+// --data arguments: directories contribute every *.hdf5 / *.h5 inside them and inside their
+// immediate subdirectories (ALOHA's folders per task), sorted; files themselves. Throws AnnotateError if a path is missing or nothing is found.
 std::vector<std::string> expand_demo_paths(const std::vector<std::string>& args);
 // Every demo of every file, files in the order given, demos in numeric order.
 std::vector<DemoInfo> list_demos(const std::vector<std::string>& files,
