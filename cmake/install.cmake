@@ -97,7 +97,7 @@ install(FILES ${CMAKE_BINARY_DIR}/package/smodp.pc
 if(TARGET smodp)
   set_target_properties(smodp PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
   install(TARGETS smodp RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tools)
-  install(FILES sdk/config/node.json sdk/config/cyclonedds.xml
+  install(FILES sdk/config/node.json sdk/config/node_bimanual.json sdk/config/cyclonedds.xml
           DESTINATION ${CMAKE_INSTALL_DATADIR}/smodp/config COMPONENT tools)
   install(FILES sdk/config/systemd/smodp-node.service
           DESTINATION lib/systemd/system COMPONENT tools)

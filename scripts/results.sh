@@ -19,7 +19,8 @@
 #              TASKS (multi task indices of a sub-suite, e.g. "0 5 10 15"; default all),
 #              STRETCH (seconds per training call; 0 = train to the end), SEED (0),
 #              THREADS (2), N_EXEC (actions executed per chunk; default the model's),
-#              SKIP_OOD (1 = multi comparisons only).
+#              SKIP_OOD (1 = multi comparisons only), VARIANTS (the multi variants to run, in
+#              order; default "smodp noise dense no_inter no_intra no_cl"; transfer needs smodp).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMODP=${1:-build/release/apps/smodp/smodp}
@@ -36,6 +37,7 @@ SEED=${SEED:-0}
 THREADS=${THREADS:-2}
 N_EXEC=${N_EXEC:-}
 SKIP_OOD=${SKIP_OOD:-0}
+VARIANTS=${VARIANTS:-smodp noise dense no_inter no_intra no_cl}
 mkdir -p "$OUT"
 [ -x "$SMODP" ] || { echo "results: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 
@@ -157,7 +159,8 @@ derive dense 'routing="dense"'
 derive no_inter 'lambda_inter=0'
 derive no_intra 'lambda_intra=0'
 derive no_cl 'lambda_inter=0' 'lambda_intra=0'
-for v in smodp noise dense no_inter no_intra no_cl; do
+for v in $VARIANTS; do
+  [ -f "$OUT/$v.json" ] || { echo "results: unknown variant '$v' in VARIANTS"; exit 2; }
   if train "$v" "$OUT/$v.json" "$DATA" "$STEPS"; then
     evaluate "$v" multi
     [ "$v" = smodp ] && evaluate "$v" multi fp32

@@ -18,7 +18,7 @@ std::string error_of(const std::string& json) {
 
 TEST(ConfigJson, BuiltinsLoadAndRoundTrip) {
   const auto names = builtin_config_names();
-  ASSERT_EQ(names.size(), 4u);
+  ASSERT_EQ(names.size(), 5u);
   for (const auto& n : names) {
     const auto c = load_config(n);
     EXPECT_EQ(std::string(c.name), n);
@@ -43,6 +43,19 @@ TEST(ConfigJson, AlohaIsBimanualWithFourCamerasOfThreeFrames) {
   EXPECT_EQ(c.action_dim, 14);
   EXPECT_EQ(c.n_views, 4);
   EXPECT_EQ(c.n_frames, 3);
+}
+
+// The bimanual robot's trainable config: aloha's cameras and actions at edge's width.
+TEST(ConfigJson, AlohaEdgeIsEdgeWithAlohasCamerasAndActions) {
+  const auto c = load_config("aloha_edge");
+  const auto e = load_config("edge");
+  EXPECT_EQ(c.action_dim, 14);
+  EXPECT_EQ(c.proprio_dim, 14);
+  EXPECT_EQ(c.n_views, 4);
+  EXPECT_EQ(c.n_frames, 1);
+  EXPECT_EQ(c.d_model, e.d_model);
+  EXPECT_EQ(c.n_layers, e.n_layers);
+  EXPECT_EQ(c.expert_hidden, e.expert_hidden);
 }
 
 TEST(ConfigJson, UnknownKeyIsNamed) {

@@ -8,7 +8,8 @@ if(TARGET smodp_dds AND TARGET smodp)
   # the PyTorch DDP test running beside it on 2 cores pushed below the bound.
   smodp_add_test(smodp_dds_node_test TIER integration SERIAL node_test.cc dds_harness.cc
                  LIBS smodp_dds smodp_sdk smodp_models_io)
-  target_compile_definitions(smodp_dds_node_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
+  target_compile_definitions(smodp_dds_node_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>"
+                                                         SMODP_SOURCE_DIR="${SMODP_SOURCE_DIR}")
   add_dependencies(smodp_dds_node_test smodp)
   smodp_add_test(smodp_dds_limits_test TIER integration node_limits_test.cc dds_harness.cc
                  LIBS smodp_dds smodp_sdk smodp_models_io)

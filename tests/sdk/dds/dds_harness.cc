@@ -8,8 +8,8 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstring>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -34,7 +34,8 @@ void run_cli(const std::string& args) {
   ASSERT_EQ(0, std::system(cmd.c_str())) << cmd;
 }
 
-std::string make_tiny_model(const std::string& dir, const std::vector<TaskEntry>& tasks) {
+std::string make_tiny_model(const std::string& dir, const std::vector<TaskEntry>& tasks,
+                            const std::string& config) {
   std::ofstream f(dir + "/tasks.json");
   f << "[";
   for (size_t i = 0; i < tasks.size(); ++i)
@@ -42,7 +43,7 @@ std::string make_tiny_model(const std::string& dir, const std::vector<TaskEntry>
       << tasks[i].instruction << "\"}";
   f << "]";
   f.close();
-  run_cli("init --config tiny --seed 3 -o " + dir + "/tiny.safetensors");
+  run_cli("init --config " + config + " --seed 3 -o " + dir + "/tiny.safetensors");
   run_cli("convert " + dir + "/tiny.safetensors -o " + dir + "/tiny.smodp --tasks " + dir +
           "/tasks.json");
   return dir + "/tiny.smodp";
@@ -107,11 +108,13 @@ std::string NodeProcess::log() const {
   return ss.str();
 }
 
-FakeRobot::FakeRobot(int domain) : p_(domain) {
-  cam_[0] = p_.writer(&sensor_msgs_msg_dds__Image__desc, "rt/robot/agentview/image_raw",
-                      dds::sensor_qos(2));
-  cam_[1] = p_.writer(&sensor_msgs_msg_dds__Image__desc, "rt/robot/eye_in_hand/image_raw",
-                      dds::sensor_qos(2));
+std::vector<std::string> default_camera_topics() {
+  return {"rt/robot/agentview/image_raw", "rt/robot/eye_in_hand/image_raw"};
+}
+
+FakeRobot::FakeRobot(int domain, const std::vector<std::string>& camera_topics) : p_(domain) {
+  for (const auto& topic : camera_topics)
+    cam_.push_back(p_.writer(&sensor_msgs_msg_dds__Image__desc, topic, dds::sensor_qos(2)));
   joints_ = p_.writer(&sensor_msgs_msg_dds__JointState__desc, "rt/robot/joint_states",
                       dds::sensor_qos(2));
   task_ = p_.writer(&smodp_msgs_msg_dds__Task__desc, "rt/smodp/task", dds::latched_qos());
@@ -192,8 +195,8 @@ void FakeRobot::send_instruction(const std::string& text) {
 
 void FakeRobot::send_observation(int64_t stamp, const std::vector<uint8_t>& rgb, int size,
                                  const std::vector<double>& pos) {
-  send_image(0, stamp, size, size, "rgb8", size * 3, rgb);
-  send_image(1, stamp, size, size, "rgb8", size * 3, rgb);
+  for (size_t i = 0; i < cam_.size(); ++i)
+    send_image(static_cast<int>(i), stamp, size, size, "rgb8", size * 3, rgb);
   send_joints(stamp, pos);
 }
 
@@ -301,9 +304,9 @@ std::vector<uint8_t> test_image(int size, int seed) {
   return d;
 }
 
-std::vector<double> test_joints(int seed) {
-  std::vector<double> p(9);
-  for (int i = 0; i < 9; ++i) p[i] = 0.01 * (i + 1) + 0.001 * seed;
+std::vector<double> test_joints(int seed, int n) {
+  std::vector<double> p(n);
+  for (int i = 0; i < n; ++i) p[i] = 0.01 * (i + 1) + 0.001 * seed;
   return p;
 }
 

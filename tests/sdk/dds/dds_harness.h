@@ -23,8 +23,10 @@ void run_cli(const std::string& args);  // `smodp <args>`, asserting exit code 0
 struct TaskEntry {
   std::string name, instruction;
 };
-// A randomly initialised tiny model with this task table, built with smodp init + convert.
-std::string make_tiny_model(const std::string& dir, const std::vector<TaskEntry>& tasks);
+// A randomly initialised model (built-in config name or JSON file; `tiny` by default) with this
+// task table, built with smodp init + convert.
+std::string make_tiny_model(const std::string& dir, const std::vector<TaskEntry>& tasks,
+                            const std::string& config = "tiny");
 
 // A node.json with fast heartbeat/diagnostics and `extra` JSON members appended.
 std::string write_node_config(const std::string& dir, const std::string& extra = "");
@@ -46,9 +48,13 @@ class NodeProcess {
   std::string log_;
 };
 
+// The single arm's two cameras, as sdk/config/node.json names them.
+std::vector<std::string> default_camera_topics();
+
 class FakeRobot {
  public:
-  explicit FakeRobot(int domain);
+  explicit FakeRobot(int domain,
+                     const std::vector<std::string>& camera_topics = default_camera_topics());
   bool wait_node(double seconds);  // the node's chunk writer has matched our reader
 
   void send_task(const std::string& task, uint32_t id, bool seeded, uint64_t seed);
@@ -56,7 +62,7 @@ class FakeRobot {
                   const std::vector<uint8_t>& data);
   void send_joints(int64_t stamp, const std::vector<double>& pos);
   void send_instruction(const std::string& text);  // std_msgs/String on rt/smodp/instruction
-  // Both cameras (RGB, w x h) and joint states with one stamp.
+  // Every camera (RGB, w x h) and joint states with one stamp.
   void send_observation(int64_t stamp, const std::vector<uint8_t>& rgb, int size,
                         const std::vector<double>& pos);
 
@@ -108,11 +114,12 @@ class FakeRobot {
 
  private:
   dds::Participant p_;
-  dds_entity_t cam_[2], joints_, task_, instruction_, chunk_, traj_, hb_, diag_;
+  std::vector<dds_entity_t> cam_;
+  dds_entity_t joints_, task_, instruction_, chunk_, traj_, hb_, diag_;
   int chunks_seen_ = 0;
 };
 
 std::vector<uint8_t> test_image(int size, int seed);
-std::vector<double> test_joints(int seed);
+std::vector<double> test_joints(int seed, int n = 9);
 
 }  // namespace smodp::test

@@ -3,10 +3,12 @@
 
 #include <atomic>
 #include <cmath>
+#include <fstream>
 #include <thread>
 
 #include "dds_harness.h"
 #include "smodp/dds/checks.h"
+#include "smodp/models/config_json.h"
 #include "smodp/sdk/policy_runner.h"
 
 namespace smodp::test {
@@ -250,10 +252,11 @@ TEST_F(NodeTest, BurstOfBadInputIsCountedAtTheConfiguredRatesWithBoundedText) {
     std::this_thread::sleep_for(std::chrono::microseconds(500));
   }
   counter.join();
-  std::printf("sent %d bad samples in %.1f s; node published %d heartbeats, %d diagnostics; "
-              "longest text %zu bytes; malformed_images %s\n",
-              sent, kSeconds, pub.heartbeats, pub.diagnostics, pub.longest_text,
-              pub.malformed_images.c_str());
+  std::printf(
+      "sent %d bad samples in %.1f s; node published %d heartbeats, %d diagnostics; "
+      "longest text %zu bytes; malformed_images %s\n",
+      sent, kSeconds, pub.heartbeats, pub.diagnostics, pub.longest_text,
+      pub.malformed_images.c_str());
   ASSERT_GT(sent, 1000);
   // The configured rates, with one period of slack at each end of the window.
   EXPECT_LE(pub.heartbeats, 20 * kSeconds + 2);
@@ -289,8 +292,8 @@ TEST_F(NodeTest, TaskChangesPublishEarlyAtMostOncePerPeriod) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   counter.join();
-  std::printf("task flipping for %.1f s: %d heartbeats, %d diagnostics\n", kSeconds,
-              pub.heartbeats, pub.diagnostics);
+  std::printf("task flipping for %.1f s: %d heartbeats, %d diagnostics\n", kSeconds, pub.heartbeats,
+              pub.diagnostics);
   EXPECT_LE(pub.heartbeats, 2 * 20 * kSeconds + 2);
   EXPECT_LE(pub.diagnostics, 2 * 10 * kSeconds + 2);
   EXPECT_GE(pub.heartbeats, 10);
@@ -337,6 +340,54 @@ TEST_F(NodeTest, HoldNamesTheRejectionThatCausedIt) {
   }
   ASSERT_TRUE(joints_held) << node_->log();
   EXPECT_NE(hb.reason.find("not finite"), std::string::npos) << hb.reason;
+}
+
+// The bimanual robot's node config as shipped (sdk/config/node_bimanual.json) with a 4-camera,
+// 14-joint model: the trajectory names the 14 joints and steps at 50 Hz.
+TEST(NodeBimanual, ShippedConfigServesFourCamerasAndFourteenJoints) {
+  use_loopback_config();
+  const std::string dir = temp_dir("node_bimanual");
+  auto cfg = models::load_config("tiny");
+  cfg.n_views = 4;
+  cfg.action_dim = 14;
+  cfg.proprio_dim = 14;
+  {
+    std::ofstream f(dir + "/bimanual_tiny.json");
+    f << models::config_to_json(cfg);
+  }
+  const std::string task = "hand the red cube to the other arm";
+  const std::string model =
+      make_tiny_model(dir, {{"hand_over_red_cube", task}}, dir + "/bimanual_tiny.json");
+  const std::string config = std::string(SMODP_SOURCE_DIR) + "/sdk/config/node_bimanual.json";
+  NodeProcess node(model, config, 79, dir + "/node.log");
+  FakeRobot robot(79, {"rt/robot/cam_high/image_raw", "rt/robot/cam_low/image_raw",
+                       "rt/robot/cam_left_wrist/image_raw", "rt/robot/cam_right_wrist/image_raw"});
+  ASSERT_TRUE(robot.wait_node(20)) << node.log();
+  robot.send_task(task, 1, true, 5);
+  const auto img = test_image(kSize, 2);
+  const auto pos = test_joints(2, 14);
+  FakeRobot::Chunk c;
+  bool got = false;
+  for (int attempt = 0; attempt < 5 && !got; ++attempt) {  // the task may still be on its way
+    const int64_t stamp = dds::now_ns();
+    robot.send_observation(stamp, img, kSize, pos);
+    got = robot.wait_chunk(stamp, 2, &c);
+  }
+  ASSERT_TRUE(got) << node.log();
+  EXPECT_EQ(c.action_dim, 14u);
+  EXPECT_FLOAT_EQ(c.dt, 0.02f);
+  FakeRobot::Trajectory t;
+  ASSERT_TRUE(robot.wait_trajectory(2, &t, false)) << node.log();
+  const std::vector<std::string> names = {
+      "left_waist",         "left_shoulder",     "left_elbow",         "left_forearm_roll",
+      "left_wrist_angle",   "left_wrist_rotate", "left_gripper",       "right_waist",
+      "right_shoulder",     "right_elbow",       "right_forearm_roll", "right_wrist_angle",
+      "right_wrist_rotate", "right_gripper"};
+  EXPECT_EQ(t.names, names);
+  ASSERT_FALSE(t.points.empty());
+  EXPECT_EQ(t.points.front().size(), 14u);
+  EXPECT_NEAR(t.times.front(), 0.02, 1e-9);
+  EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "fixture.h"
 
 #include <hdf5.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -160,7 +161,10 @@ std::string fixture_annotations(const std::string& file_stem, const FixtureOptio
 }
 
 std::string temp_dir(const std::string& name) {
-  const auto p = std::filesystem::current_path() / "trainer_data_tmp" / name;
+  // Per process under the system's temporary folder: ctest runs test processes side by side,
+  // and a run from the source tree must not leave files there.
+  const auto p = std::filesystem::temp_directory_path() /
+                 ("smodp_trainer_data_" + std::to_string(::getpid())) / name;
   std::filesystem::remove_all(p);
   std::filesystem::create_directories(p);
   return p.string();
