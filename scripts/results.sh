@@ -54,12 +54,24 @@ fi
 task_args=()
 if [ -n "$TASKS" ]; then
   sub=$OUT/data_multi_tasks
-  /usr/bin/python3 - "$DATA" "$sub" $TASKS <<'EOF'
-import json, os, sys
-data, sub, *tasks = sys.argv[1:]
-# sim collect's tasks.json lists the whole suite in its order, as eval --tasks counts.
-suite = json.load(open(os.path.join(data, "tasks.json")))
-wanted = [suite[int(t)]["name"] for t in tasks]
+  "$SMODP" sim tasks --suite multi > "$OUT/multi_tasks.txt"
+  /usr/bin/python3 - "$DATA" "$sub" "$OUT/multi_tasks.txt" $TASKS <<'EOF'
+import json, os, re, sys
+data, sub, listing, *tasks = sys.argv[1:]
+# eval --tasks counts the whole suite (sim tasks' numbering); DATA's tasks.json holds the
+# tasks it was collected with (all of them, or those of sim collect --tasks), by instruction.
+index = {}
+for line in open(listing):
+    m = re.match(r"^\s*(\d+)  (\S.*)$", line)
+    if m:
+        index[int(m.group(1))] = m.group(2).strip()
+by_instruction = {t["instruction"]: t["name"]
+                  for t in json.load(open(os.path.join(data, "tasks.json")))}
+wanted = []
+for t in tasks:
+    if int(t) not in index or index[int(t)] not in by_instruction:
+        sys.exit(f"results: multi task {t} is not in {data}/tasks.json")
+    wanted.append(by_instruction[index[int(t)]])
 os.makedirs(sub, exist_ok=True)
 ann = json.load(open(os.path.join(data, "annotations.json")))
 keep = {}
