@@ -1,6 +1,5 @@
 #include "smodp/sim/env.h"
 
-#include <GL/osmesa.h>
 #include <mujoco/mujoco.h>
 
 #include <algorithm>
@@ -9,73 +8,13 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "mujoco_load.h"
+#include "renderer.h"
+
 namespace smodp::sim {
 namespace {
 
-// MuJoCo's default handler appends warnings to MUJOCO_LOG.TXT in the working directory. Here
-// they go to stderr; the one that matters to an episode (a diverged simulation) is also
-// reported by SimEnv::unstable() and counted by the evaluation.
-void warning_to_stderr(const char* msg) {
-  std::fprintf(stderr, "\nmujoco: %s\n", msg);
-}
-
 constexpr int kSubsteps = 25;  // 0.002 s physics steps per 0.05 s control step
-
-// Offscreen rendering through OSMesa: each environment owns a context and makes it current
-// before drawing, so several environments can live in one thread or in several threads.
-struct Renderer {
-  OSMesaContext gl = nullptr;
-  std::vector<unsigned char> buffer;
-  mjvScene scene;
-  mjvCamera camera;
-  mjvOption option;
-  mjrContext context;
-  int size = 0;
-  bool ready = false;
-
-  void init(const mjModel* m, int s) {
-    size = s;
-    gl = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
-    if (!gl) throw std::runtime_error("sim: cannot create an OSMesa context");
-    buffer.resize(static_cast<size_t>(s) * s * 4);
-    make_current();
-    mjv_defaultScene(&scene);
-    mjv_defaultCamera(&camera);
-    mjv_defaultOption(&option);
-    mjr_defaultContext(&context);
-    mjv_makeScene(m, &scene, 500);
-    mjr_makeContext(m, &context, mjFONTSCALE_100);
-    mjr_setBuffer(mjFB_OFFSCREEN, &context);
-    ready = true;
-  }
-  void make_current() {
-    if (!OSMesaMakeCurrent(gl, buffer.data(), GL_UNSIGNED_BYTE, size, size))
-      throw std::runtime_error("sim: cannot make the OSMesa context current");
-  }
-  void render(const mjModel* m, mjData* d, int cam, std::vector<uint8_t>* out) {
-    make_current();
-    mjr_setBuffer(mjFB_OFFSCREEN, &context);
-    camera.type = mjCAMERA_FIXED;
-    camera.fixedcamid = cam;
-    const mjrRect vp = {0, 0, size, size};
-    mjv_updateScene(m, d, &option, nullptr, &camera, mjCAT_ALL, &scene);
-    mjr_render(vp, &scene, &context);
-    std::vector<uint8_t> rgb(static_cast<size_t>(size) * size * 3);
-    mjr_readPixels(rgb.data(), nullptr, vp, &context);
-    out->resize(rgb.size());
-    const size_t row = static_cast<size_t>(size) * 3;
-    for (int y = 0; y < size; ++y)  // OpenGL's origin is the bottom row
-      std::memcpy(out->data() + y * row, rgb.data() + (size - 1 - y) * row, row);
-  }
-  ~Renderer() {
-    if (ready) {
-      make_current();
-      mjr_freeContext(&context);
-      mjv_freeScene(&scene);
-    }
-    if (gl) OSMesaDestroyContext(gl);
-  }
-};
 
 double yaw_of(const mjtNum* q) {
   return std::atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
@@ -103,17 +42,7 @@ struct SimEnv::Impl {
 };
 
 SimEnv::SimEnv(const Task& task, int image_size) : task_(task), impl_(new Impl) {
-  mju_user_warning = warning_to_stderr;
-  const std::string xml = scene_xml(task, image_size);
-  mjVFS vfs;
-  mj_defaultVFS(&vfs);
-  mj_makeEmptyFileVFS(&vfs, "scene.xml", static_cast<int>(xml.size()));
-  const int fi = mj_findFileVFS(&vfs, "scene.xml");
-  std::memcpy(vfs.filedata[fi], xml.data(), xml.size());
-  char err[1000] = {0};
-  impl_->m = mj_loadXML("scene.xml", &vfs, err, sizeof(err));
-  mj_deleteVFS(&vfs);
-  if (!impl_->m) throw std::runtime_error(std::string("sim: scene does not load: ") + err);
+  impl_->m = load_xml_string(scene_xml(task, image_size));
   impl_->d = mj_makeData(impl_->m);
   auto* m = impl_->m;
   impl_->hand_body = mj_name2id(m, mjOBJ_BODY, "hand");

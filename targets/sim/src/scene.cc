@@ -1,22 +1,15 @@
 // The MJCF of a task's scene, written here: a table, the gripper (a mocap-welded hand with two
 // position-controlled fingers), the task's objects (free bodies) and receptacles (fixed).
-#include <cstdio>
 #include <string>
 
+#include "mjcf.h"
 #include "smodp/sim/env.h"
 
 namespace smodp::sim {
 namespace {
 
-std::string f(const char* fmt, double a = 0, double b = 0, double c = 0, double d = 0) {
-  char buf[160];
-  std::snprintf(buf, sizeof(buf), fmt, a, b, c, d);
-  return buf;
-}
-
-std::string rgba(const float* c) {
-  return f("%.3f %.3f %.3f %.3f", c[0], c[1], c[2], c[3]);
-}
+using mjcf::f;
+using mjcf::rgba;
 
 std::string object_body(int i, const ObjectSpec& o) {
   std::string geom;
@@ -69,17 +62,12 @@ std::string receptacle_body(int i, const ReceptacleSpec& r) {
 }  // namespace
 
 std::string scene_xml(const Task& task, int image_size) {
-  const int buf = image_size > 0 ? image_size : 64;
   std::string x;
   x += "<mujoco model=\"smodp_" + task.name + "\">\n  <compiler autolimits=\"true\"/>\n";
   // Elliptic cones with a high impratio and a few no-slip iterations keep grasped objects from
   // creeping out of the fingers.
   x += "  <option timestep=\"0.002\" cone=\"elliptic\" impratio=\"10\" noslip_iterations=\"3\"/>\n";
-  x += "  <visual>\n    <global offwidth=\"" + std::to_string(buf) + "\" offheight=\"" +
-       std::to_string(buf) +
-       "\"/>\n    <quality shadowsize=\"0\"/>\n"
-       "    <headlight ambient=\"0.45 0.45 0.45\" diffuse=\"0.5 0.5 0.5\" specular=\"0 0 0\"/>\n"
-       "  </visual>\n";
+  x += mjcf::visual(image_size);
   x += "  <default>\n    <geom condim=\"4\" solref=\"0.005 1\" friction=\"1 0.01 0.001\"/>\n  "
        "</default>\n";
   x += "  <worldbody>\n";
