@@ -10,13 +10,18 @@
 namespace smodp::sim {
 
 struct CollectOptions {
-  std::string suite = "multi";
+  // "single": the gripper of the LIBERO-like suites; "bimanual": the two-arm robot
+  // (bimanual_env.h), written in ALOHA's layout.
+  std::string robot = "single";
+  std::string suite;  // empty: the robot's suite (multi, bimanual)
   int demos_per_task = 10;
   int image_size = 64;
   std::string out_dir;
   int workers = 0;    // 0: one per core
   uint64_t seed = 0;  // varies the expert's motion noise
-  float expert_noise = 0.05f;
+  // The expert's motion noise; < 0: the robot's default (0.05 of the single arm's action
+  // range, 0.004 rad on the bimanual robot's joint targets).
+  float expert_noise = -1.0f;
   std::vector<int> tasks;  // empty: every task of the suite
   // The paper's label-noise study: the share of skill segments given another skill's label,
   // and the share of boundaries between skills shifted by up to +-10 steps.
@@ -36,6 +41,12 @@ struct CollectResult {
 // Writes into out_dir: <task>_demo.hdf5 per task, annotations.json (keys "<file stem>/demo_<i>",
 // boundaries in seconds at the control frequency), tasks.json ([{name, instruction}]),
 // skills.json (every skill label). Throws std::runtime_error on failure.
+// The bimanual robot (robot "bimanual"): DIR/<task>/episode_<i>.hdf5 in ALOHA's layout
+// (/observations/qpos, qvel, images/<camera>, /action, the root's language_instruction),
+// annotations.json keyed "<task>/episode_<i>", tasks.json and skills.json.
 CollectResult collect(const CollectOptions& opts);
+CollectResult collect_bimanual(const CollectOptions& opts);
+// The suite a robot collects when none is named.
+std::string default_suite(const std::string& robot);
 
 }  // namespace smodp::sim
