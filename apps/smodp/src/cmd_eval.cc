@@ -3,6 +3,7 @@
 #include <fstream>
 
 #if SMODP_HAVE_SIM
+#include "smodp/sim/bimanual_tasks.h"
 #include "smodp/sim/eval.h"
 #endif
 
@@ -27,7 +28,16 @@ int run_eval(int argc, char** argv) {
   std::string json_out;
   bool quiet = false;
   app.add_option("--model,-m", o.model, ".smodp model file")->required()->check(CLI::ExistingFile);
-  app.add_option("--suite", o.suite, "multi, long or ood")->capture_default_str();
+  std::string suite;
+  app.add_option("--robot", o.robot,
+                 "single: the LIBERO-like gripper (7-D actions, 2 views); bimanual: the two "
+                 "6-DoF arms (14-D joint targets at 50 Hz, 4 views fed as cam_high, cam_low, "
+                 "cam_left_wrist, cam_right_wrist, qpos as proprio)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"single", "bimanual"}));
+  app.add_option("--suite", suite,
+                 "multi, long or ood for the single arm (default multi); bimanual for the "
+                 "bimanual robot (its default)");
   app.add_option("--episodes", o.episodes, "episodes per task (initial states 0..N-1, N <= 50)")
       ->capture_default_str();
   app.add_flag("--training-states", o.training_states,
@@ -59,6 +69,7 @@ int run_eval(int argc, char** argv) {
 #endif
   CLI11_PARSE(app, argc, argv);
   o.progress = !quiet;
+  o.suite = suite.empty() ? sim::default_suite(o.robot) : suite;
   try {
     const auto r = sim::evaluate(o);
     for (const auto& t : r.tasks) {

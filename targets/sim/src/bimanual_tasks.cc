@@ -89,6 +89,10 @@ std::vector<std::string> bimanual_suite_names() {
   return {"bimanual"};
 }
 
+std::string default_suite(const std::string& robot) {
+  return robot == "bimanual" ? "bimanual" : "multi";
+}
+
 BimanualSuite make_bimanual_suite(const std::string& name) {
   if (name != "bimanual")
     throw std::invalid_argument("unknown bimanual suite '" + name + "' (bimanual)");

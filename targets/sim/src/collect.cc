@@ -18,6 +18,7 @@
 #include "collect_common.h"
 #include "sim_random.h"
 #include "smodp/models/atomic_file.h"
+#include "smodp/sim/bimanual_tasks.h"
 #include "smodp/sim/env.h"
 #include "smodp/sim/expert.h"
 #include "smodp/sim/tasks.h"
@@ -145,10 +146,6 @@ TaskOutput collect_task(const Suite& suite, int t, const CollectOptions& o, int 
 }
 
 }  // namespace
-
-std::string default_suite(const std::string& robot) {
-  return robot == "bimanual" ? "bimanual" : "multi";
-}
 
 CollectResult collect(const CollectOptions& opts) {
   if (opts.robot == "bimanual") return collect_bimanual(opts);

@@ -12,7 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
-#include "contact_sheet.h"
+#include "eval_internal.h"
 #include "progress_line.h"
 #include "sim_random.h"
 #include "smodp/models/text_encoder.h"
@@ -30,21 +30,17 @@ struct Job {
   int task, episode;
 };
 
-struct EpisodeOutcome {
-  bool success = false;
-  bool unstable = false;
-  int steps = 0;
-  int goals_reached = 0;  // goals satisfied at some step, of the task's goals
-  std::vector<double> act_ms;
-};
-
 void check_model(const models::ModelConfig& c, const std::string& path) {
   auto need = [&](bool ok, const std::string& what) {
     if (!ok) throw std::runtime_error(path + ": not a policy for the simulated robot: " + what);
   };
-  need(c.action_dim == 7, "action_dim must be 7");
-  need(c.proprio_dim == 9, "proprio_dim must be 9 (hand pose 7 + fingers 2)");
-  need(c.n_views == 2, "n_views must be 2 (agentview, eye_in_hand)");
+  const std::string hint = c.action_dim == 14 ? " (a 14-D policy is one for --robot bimanual)" : "";
+  need(c.action_dim == 7,
+       "action_dim must be 7, the model has " + std::to_string(c.action_dim) + hint);
+  need(c.proprio_dim == 9, "proprio_dim must be 9 (hand pose 7 + fingers 2), the model has " +
+                               std::to_string(c.proprio_dim));
+  need(c.n_views == 2,
+       "n_views must be 2 (agentview, eye_in_hand), the model has " + std::to_string(c.n_views));
 }
 
 EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& suite, int t, int e,
@@ -142,6 +138,25 @@ EpisodeOutcome run_episode(sdk::PolicyRunner& runner, SimEnv& env, const Suite& 
   return out;
 }
 
+// The single arm's episodes, keeping the environment of the last task.
+class SingleRunner : public EpisodeRunner {
+ public:
+  explicit SingleRunner(const Suite& suite) : suite_(suite) {}
+  EpisodeOutcome run(sdk::PolicyRunner& runner, int t, int e, const EvalOptions& o,
+                     SheetStrip* strip) override {
+    if (t != env_task_) {
+      env_ = std::make_unique<SimEnv>(suite_.tasks[t], runner.config().image_size);
+      env_task_ = t;
+    }
+    return run_episode(runner, *env_, suite_, t, e, o, strip);
+  }
+
+ private:
+  const Suite& suite_;
+  std::unique_ptr<SimEnv> env_;
+  int env_task_ = -1;
+};
+
 }  // namespace
 
 std::string EvalResult::to_json() const {
@@ -153,6 +168,7 @@ std::string EvalResult::to_json() const {
   j["unstable_episodes"] = unstable_episodes;
   j["initial_states"] = training_states ? "training" : "evaluation";
   j["conditioning"] = goal_by_goal ? "goal_by_goal" : "instruction";
+  j["robot"] = robot;
   j["seconds"] = seconds;
   j["chunks"] = chunks;
   j["act_ms_median"] = act_ms_median;
@@ -177,15 +193,29 @@ std::string EvalResult::to_json() const {
 
 EvalResult evaluate(const EvalOptions& o) {
   const auto t0 = Clock::now();
-  const Suite suite = make_suite(o.suite);
+  const bool bimanual = o.robot == "bimanual";
+  if (!bimanual && o.robot != "single")
+    throw std::runtime_error("eval: unknown robot '" + o.robot + "' (single, bimanual)");
+  if (bimanual && o.goal_by_goal)
+    throw std::runtime_error("eval: --goal-by-goal is for the single arm's multi-goal tasks");
+  Suite suite;
+  std::vector<EvalTaskInfo> infos;
+  if (bimanual) {
+    infos = bimanual_eval_tasks(o.suite);
+  } else {
+    suite = make_suite(o.suite);
+    for (const auto& t : suite.tasks)
+      infos.push_back({t.name, t.instruction, static_cast<int>(t.goals.size())});
+  }
   if (o.episodes <= 0 || o.episodes > kInitialStatesPerTask)
     throw std::runtime_error("eval: --episodes must be in [1, 50] (the fixed initial states)");
   std::vector<int> tasks = o.tasks;
   if (tasks.empty())
-    for (size_t t = 0; t < suite.tasks.size(); ++t) tasks.push_back(static_cast<int>(t));
+    for (size_t t = 0; t < infos.size(); ++t) tasks.push_back(static_cast<int>(t));
   for (int t : tasks)
-    if (t < 0 || t >= static_cast<int>(suite.tasks.size()))
-      throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range");
+    if (t < 0 || t >= static_cast<int>(infos.size()))
+      throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range (" +
+                               std::to_string(infos.size()) + " tasks)");
   sdk::RunnerOptions ro;
   ro.policy.fp32 = o.fp32;
   if (!runtime::parse_kernel_path(o.kernel.c_str(), &ro.policy.kernel))
@@ -194,7 +224,10 @@ EvalResult evaluate(const EvalOptions& o) {
     std::unique_ptr<sdk::PolicyRunner> probe;
     if (const auto s = sdk::PolicyRunner::load(o.model, ro, &probe); !s.ok())
       throw std::runtime_error(s.message);
-    check_model(probe->config(), o.model);
+    if (bimanual)
+      check_bimanual_model(probe->config(), o.model);
+    else
+      check_model(probe->config(), o.model);
   }
   std::vector<Job> jobs;
   const int first_state = o.training_states ? kInitialStatesPerTask : 0;
@@ -223,19 +256,19 @@ EvalResult evaluate(const EvalOptions& o) {
         std::unique_ptr<sdk::PolicyRunner> runner;
         if (const auto s = sdk::PolicyRunner::load(o.model, ro, &runner); !s.ok())
           throw std::runtime_error(s.message);
-        int env_task = -1;
-        std::unique_ptr<SimEnv> env;
+        // Environments (and their renderers) are made here, after the fork.
+        std::unique_ptr<EpisodeRunner> episodes;
+        if (bimanual)
+          episodes = make_bimanual_runner(o.suite);
+        else
+          episodes = std::make_unique<SingleRunner>(suite);
         for (size_t j = w; j < jobs.size(); j += workers) {
           const Job& job = jobs[j];
-          if (job.task != env_task) {
-            env = std::make_unique<SimEnv>(suite.tasks[job.task], runner->config().image_size);
-            env_task = job.task;
-          }
           std::unique_ptr<SheetStrip> strip;
           if (!sheet_dir.empty() && static_cast<int>(j) < o.sheet_episodes)
             strip = std::make_unique<SheetStrip>(sheet_dir, static_cast<int>(j),
-                                                 suite.tasks[job.task].instruction);
-          const auto r = run_episode(*runner, *env, suite, job.task, job.episode, o, strip.get());
+                                                 infos[job.task].instruction);
+          const auto r = episodes->run(*runner, job.task, job.episode, o, strip.get());
           const std::string line = json{{"task", job.task},
                                         {"episode", job.episode},
                                         {"success", r.success},
@@ -261,7 +294,8 @@ EvalResult evaluate(const EvalOptions& o) {
   EvalResult res;
   res.training_states = o.training_states;
   res.goal_by_goal = o.goal_by_goal;
-  std::vector<TaskResult> per(suite.tasks.size());
+  res.robot = o.robot;
+  std::vector<TaskResult> per(infos.size());
   std::vector<double> act_ms;
   std::string buf;
   char tmp[4096];
@@ -300,9 +334,9 @@ EvalResult evaluate(const EvalOptions& o) {
   if (failed) throw std::runtime_error("eval: a worker failed (see above)");
   for (int t : tasks) {
     TaskResult tr = per[t];
-    tr.name = suite.tasks[t].name;
-    tr.instruction = suite.tasks[t].instruction;
-    tr.goals_per_episode = static_cast<int>(suite.tasks[t].goals.size());
+    tr.name = infos[t].name;
+    tr.instruction = infos[t].instruction;
+    tr.goals_per_episode = infos[t].goals;
     if (tr.episodes) tr.mean_steps /= tr.episodes;
     res.goals += tr.goals_per_episode * tr.episodes;
     res.goals_reached += tr.goals_reached;

@@ -50,6 +50,8 @@ struct BimanualSuite {
 };
 
 std::vector<std::string> bimanual_suite_names();
+// The suite of a robot ("single": multi, "bimanual": bimanual) when none is named.
+std::string default_suite(const std::string& robot);
 // Throws std::invalid_argument for an unknown suite.
 BimanualSuite make_bimanual_suite(const std::string& name = "bimanual");
 

@@ -46,7 +46,5 @@ struct CollectResult {
 // annotations.json keyed "<task>/episode_<i>", tasks.json and skills.json.
 CollectResult collect(const CollectOptions& opts);
 CollectResult collect_bimanual(const CollectOptions& opts);
-// The suite a robot collects when none is named.
-std::string default_suite(const std::string& robot);
 
 }  // namespace smodp::sim

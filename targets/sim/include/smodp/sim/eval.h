@@ -10,6 +10,10 @@ namespace smodp::sim {
 
 struct EvalOptions {
   std::string model;  // .smodp file
+  // "single": the LIBERO-like gripper (7-D actions, 2 views); "bimanual": the two-arm robot
+  // (14-D joint targets, 4 views in the order cam_high, cam_low, cam_left_wrist,
+  // cam_right_wrist, qpos as proprio), whose suite is "bimanual".
+  std::string robot = "single";
   std::string suite = "multi";
   int episodes = 10;  // per task, initial states 0 .. episodes-1 (at most 50)
   // Training states instead: states kInitialStatesPerTask + 0 .. episodes-1, the ones
@@ -46,6 +50,7 @@ struct EvalResult {
   int unstable_episodes = 0;
   bool training_states = false;  // run from the demonstrations' states (EvalOptions)
   bool goal_by_goal = false;     // conditioned one goal at a time (EvalOptions)
+  std::string robot = "single";  // EvalOptions
   std::vector<TaskResult> tasks;
   double seconds = 0;
   double act_ms_median = 0;  // policy latency per chunk, over all chunks
