@@ -15,7 +15,7 @@ constexpr double kFast = 0.006;  // m per step (0.3 m/s) in free space
 constexpr double kSlow = 0.003;  // near and in contact
 constexpr double kTurn = 0.05;   // rad per step
 constexpr double kAbove = 0.07;  // site above an item before descending onto it
-constexpr double kCloseSteps = 15, kOpenSteps = 12, kSettleSteps = 8;
+constexpr double kCloseSteps = 15, kOpenSteps = 12;
 const double kMeet[3] = {0.0, 0.0, 0.18};          // where the cube changes hands
 const double kSocketHeld[3] = {-0.06, 0.0, 0.16};  // where the socket is held for the insertion
 
@@ -136,7 +136,8 @@ bool BimanualExpert::follow(const BimanualEnv& env, int arm, const Goal& goal) {
   env.grip_pose(arm, real, nullptr);
   const double err =
       std::hypot(real[0] - goal.pos[0], real[1] - goal.pos[1], real[2] - goal.pos[2]);
-  reached_[arm] = dist <= goal.speed && angle <= kTurn && err < 0.01;
+  reached_[arm] = dist <= goal.speed && angle <= kTurn && err < goal.tolerance;
+  settled_steps_[arm] = reached_[arm] ? settled_steps_[arm] + 1 : 0;
   return reached_[arm];
 }
 
@@ -159,6 +160,7 @@ void BimanualExpert::act(const BimanualEnv& env, float command[kBimanualDim],
     std::copy(arm_[a].quat, arm_[a].quat + 4, goal[a].quat);
     goal[a].grip = arm_[a].grip;
     goal[a].speed = kFast;
+    goal[a].tolerance = 0.01;
   }
   if (!finished()) {
     if (task_.kind == BimanualTaskKind::kHandOver)
@@ -190,6 +192,7 @@ void BimanualExpert::plan_hand_over(const BimanualEnv& env, Goal goal[2]) {
     std::copy(p, p + 3, goal[a].pos);
     goal[a].grip = grip;
     goal[a].speed = speed;
+    goal[a].tolerance = speed < kFast ? 0.004 : 0.01;  // tighter where it touches things
   };
   auto home = [&](int a) {
     set(a, arm_[a].home_pos, arm_[a].grip, kFast);
@@ -212,7 +215,7 @@ void BimanualExpert::plan_hand_over(const BimanualEnv& env, Goal goal[2]) {
       if (stage_ == 0) {
         const double at[3] = {cube[0], cube[1], std::max(cube[2], g::kTipBeyondSite + 0.004)};
         set(P, at, 1.0, kSlow);
-        if (reached_[P] && wait_ > kSettleSteps) next_stage();
+        if (settled(P)) next_stage();
       } else if (stage_ == 1) {
         goal[P].grip = 0.0;
         if (wait_ > kCloseSteps) next_stage();
@@ -233,10 +236,10 @@ void BimanualExpert::plan_hand_over(const BimanualEnv& env, Goal goal[2]) {
       const double in[3] = {cube[0] + inward(P) * 0.002, cube[1], cube[2]};
       if (stage_ == 0) {  // both to the meeting point, the receiver a hand's length away
         set(R, pre, 0.8, kFast);
-        if (reached_[P] && reached_[R] && wait_ > kSettleSteps) next_stage();
+        if (settled(P) && settled(R)) next_stage();
       } else if (stage_ == 1) {  // the receiver's fingers around the cube's top and bottom
         set(R, in, 0.8, kSlow);
-        if (reached_[R] && wait_ > kSettleSteps) next_stage();
+        if (settled(R)) next_stage();
       } else if (stage_ == 2) {
         set(R, in, 0.0, kSlow);
         if (wait_ > kCloseSteps) next_stage();
@@ -263,7 +266,7 @@ void BimanualExpert::plan_hand_over(const BimanualEnv& env, Goal goal[2]) {
         if (reached_[R]) next_stage();
       } else if (stage_ == 1) {
         set(R, site, 0.0, kSlow);
-        if (reached_[R] && wait_ > kSettleSteps) next_stage();
+        if (settled(R)) next_stage();
       } else if (stage_ == 2) {
         set(R, arm_[R].pos, 1.0, kSlow);
         if (wait_ > kOpenSteps) next_stage();
@@ -292,6 +295,7 @@ void BimanualExpert::plan_insert(const BimanualEnv& env, Goal goal[2]) {
     std::copy(p, p + 3, goal[a].pos);
     goal[a].grip = grip;
     goal[a].speed = speed;
+    goal[a].tolerance = speed < kFast ? 0.004 : 0.01;  // tighter where it touches things
   };
   ++wait_;
   switch (phase_) {
@@ -315,7 +319,7 @@ void BimanualExpert::plan_insert(const BimanualEnv& env, Goal goal[2]) {
         const double b[3] = {hold[0], hold[1], std::max(pp[2], low)};
         set(L, a, 1.0, kSlow);
         set(R, b, 1.0, kSlow);
-        if (reached_[L] && reached_[R] && wait_ > kSettleSteps) next_stage();
+        if (settled(L) && settled(R)) next_stage();
       } else if (stage_ == 1) {
         goal[L].grip = goal[R].grip = 0.0;
         if (wait_ > kCloseSteps) next_stage();
@@ -339,7 +343,7 @@ void BimanualExpert::plan_insert(const BimanualEnv& env, Goal goal[2]) {
                                 sp[2]};
       site_for_item(env, R, task_.peg, peg_at, goal[R].quat, site);
       set(R, site, 0.0, phase_ == 2 ? kFast : 0.002);
-      if (reached_[L] && reached_[R] && wait_ > kSettleSteps) next_phase();
+      if (settled(L) && settled(R)) next_phase();
       break;
     }
   }

@@ -36,13 +36,19 @@ class BimanualExpert {
   struct Goal {
     double pos[3], quat[4];
     double grip;
-    double speed;  // metres per step along the path
+    double speed;      // metres per step along the path
+    double tolerance;  // how close the real grasp site must come to count as arrived
   };
   void plan_hand_over(const BimanualEnv& env, Goal goal[2]);
   void plan_insert(const BimanualEnv& env, Goal goal[2]);
   bool follow(const BimanualEnv& env, int arm, const Goal& goal);
-  void next_stage() { ++stage_, wait_ = 0, reached_[0] = reached_[1] = false; }
-  void next_phase() { ++phase_, stage_ = 0, wait_ = 0, reached_[0] = reached_[1] = false; }
+  void next_stage() { ++stage_, wait_ = 0, reset_reached(); }
+  void next_phase() { ++phase_, stage_ = 0, wait_ = 0, reset_reached(); }
+  void reset_reached() {
+    for (int a = 0; a < 2; ++a) reached_[a] = false, settled_steps_[a] = 0;
+  }
+  // Arrived and stayed a few steps (the arm has stopped swinging).
+  bool settled(int arm) const { return settled_steps_[arm] >= 8; }
   double gauss();
 
   const BimanualTask& task_;
@@ -51,6 +57,7 @@ class BimanualExpert {
   bool started_ = false;
   int phase_ = 0, stage_ = 0, wait_ = 0;
   bool reached_[2] = {false, false};
+  int settled_steps_[2] = {0, 0};
   double grasp_yaw_[2] = {0, 0};
   ArmCommand arm_[2];
 };
