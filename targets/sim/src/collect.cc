@@ -12,7 +12,6 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <set>
 #include <stdexcept>
 
 #include "collect_common.h"
@@ -175,17 +174,11 @@ CollectResult collect(const CollectOptions& opts) {
                     {"files", json::array({r.file})}};
       },
       &res, &annotations);
-  json task_list = json::array();
-  std::set<std::string> skills;
-  for (int t : tasks) {
-    const Task& task = suite.tasks[t];
-    task_list.push_back({{"name", task.name}, {"instruction", task.instruction}});
-    for (const auto& l : task.skill_labels()) skills.insert(l);
-  }
-  write_text(o.out_dir + "/annotations.json", annotations.dump(1));
-  write_text(o.out_dir + "/tasks.json", task_list.dump(1));
-  write_text(o.out_dir + "/skills.json",
-             json(std::vector<std::string>(skills.begin(), skills.end())).dump(1));
+  std::vector<CollectedTask> lists;
+  for (int t : tasks)
+    lists.push_back(
+        {suite.tasks[t].name, suite.tasks[t].instruction, suite.tasks[t].skill_labels()});
+  write_lists(o.out_dir, annotations, lists);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <stdexcept>
 
 #include "progress_line.h"
@@ -91,6 +92,20 @@ void corrupt(std::vector<Segment>& segs, int n_labels, double p_label, double p_
 
 void write_text(const std::string& path, const std::string& text) {
   models::write_file_atomic(path, text + "\n");
+}
+
+void write_lists(const std::string& out_dir, const json& annotations,
+                 const std::vector<CollectedTask>& tasks) {
+  json task_list = json::array();
+  std::set<std::string> skills;
+  for (const auto& t : tasks) {
+    task_list.push_back({{"name", t.name}, {"instruction", t.instruction}});
+    skills.insert(t.skills.begin(), t.skills.end());
+  }
+  write_text(out_dir + "/annotations.json", annotations.dump(1));
+  write_text(out_dir + "/tasks.json", task_list.dump(1));
+  write_text(out_dir + "/skills.json",
+             json(std::vector<std::string>(skills.begin(), skills.end())).dump(1));
 }
 
 void check_options(const CollectOptions& o) {

@@ -35,6 +35,14 @@ nlohmann::json annotation(const std::vector<Segment>& segs, const std::vector<st
 void corrupt(std::vector<Segment>& segs, int n_labels, double p_label, double p_shift, Rng& rng);
 
 void write_text(const std::string& path, const std::string& text);
+// A collected task for tasks.json and skills.json.
+struct CollectedTask {
+  std::string name, instruction;
+  std::vector<std::string> skills;
+};
+// annotations.json, tasks.json ([{name, instruction}]) and skills.json (every label, sorted).
+void write_lists(const std::string& out_dir, const nlohmann::json& annotations,
+                 const std::vector<CollectedTask>& tasks);
 // Validates the options every collection shares and creates the output directory.
 void check_options(const CollectOptions& o);
 
