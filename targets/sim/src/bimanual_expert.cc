@@ -87,6 +87,14 @@ void site_for_item(const BimanualEnv& env, int arm, int item, const double item_
   for (int k = 0; k < 3; ++k) out[k] = item_target[k] - world[k];
 }
 
+// Sends a goal to `p` with the gripper at `grip`, tighter where the gripper touches things.
+void aim(BimanualExpert::Goal& g, const double p[3], double grip, double speed) {
+  std::copy(p, p + 3, g.pos);
+  g.grip = grip;
+  g.speed = speed;
+  g.tolerance = speed < kFast ? 0.004 : 0.01;
+}
+
 }  // namespace
 
 BimanualExpert::BimanualExpert(const BimanualTask& task, uint64_t seed, float noise)
@@ -180,23 +188,20 @@ void BimanualExpert::act(const BimanualEnv& env, float command[kBimanualDim],
   }
 }
 
+void BimanualExpert::go_home(Goal& g, int arm) const {
+  aim(g, arm_[arm].home_pos, arm_[arm].grip, kFast);
+  std::copy(arm_[arm].home_quat, arm_[arm].home_quat + 4, g.quat);
+}
+
 // Hand-over: the giver picks the cube up and holds it at the meeting point; the receiver
 // takes it from the side, the giver lets go and withdraws, the receiver turns it level and
 // sets it down on the pad.
 void BimanualExpert::plan_hand_over(const BimanualEnv& env, Goal goal[2]) {
   const int P = task_.giver, R = 1 - task_.giver;
-  double cube[3], cube_mat[9], pad[3];
+  double cube[3], cube_mat[9];
   env.item_pose(task_.object, cube, cube_mat);
-  env.item_pose(task_.pad, pad, nullptr);
   auto set = [&](int a, const double p[3], double grip, double speed) {
-    std::copy(p, p + 3, goal[a].pos);
-    goal[a].grip = grip;
-    goal[a].speed = speed;
-    goal[a].tolerance = speed < kFast ? 0.004 : 0.01;  // tighter where it touches things
-  };
-  auto home = [&](int a) {
-    set(a, arm_[a].home_pos, arm_[a].grip, kFast);
-    std::copy(arm_[a].home_quat, arm_[a].home_quat + 4, goal[a].quat);
+    aim(goal[a], p, grip, speed);
   };
   ++wait_;
   switch (phase_) {
@@ -205,13 +210,13 @@ void BimanualExpert::plan_hand_over(const BimanualEnv& env, Goal goal[2]) {
       const double above[3] = {cube[0], cube[1], cube[2] + kAbove};
       set(P, above, 1.0, kFast);
       top_down(grasp_yaw_[P], goal[P].quat);
-      home(R);
+      go_home(goal[R], R);
       if (reached_[P]) next_phase();
       break;
     }
     case 1: {  // pick up: descend, close, lift
       top_down(grasp_yaw_[P], goal[P].quat);
-      home(R);
+      go_home(goal[R], R);
       if (stage_ == 0) {
         const double at[3] = {cube[0], cube[1], std::max(cube[2], g::kTipBeyondSite + 0.004)};
         set(P, at, 1.0, kSlow);
@@ -226,57 +231,80 @@ void BimanualExpert::plan_hand_over(const BimanualEnv& env, Goal goal[2]) {
       }
       break;
     }
-    case 2: {  // hand over
-      top_down(natural_yaw(P, kMeet), goal[P].quat);
-      level(R, true, goal[R].quat);
-      double site[3];
-      site_for_item(env, P, task_.object, kMeet, goal[P].quat, site);
-      if (stage_ <= 3) set(P, site, stage_ == 3 ? 1.0 : 0.0, kFast);
-      const double pre[3] = {cube[0] + inward(P) * 0.12, cube[1], cube[2]};
-      const double in[3] = {cube[0] + inward(P) * 0.002, cube[1], cube[2]};
-      if (stage_ == 0) {  // both to the meeting point, the receiver a hand's length away
-        set(R, pre, 0.8, kFast);
-        if (settled(P) && settled(R)) next_stage();
-      } else if (stage_ == 1) {  // the receiver's fingers around the cube's top and bottom
-        set(R, in, 0.8, kSlow);
-        if (settled(R)) next_stage();
-      } else if (stage_ == 2) {
-        set(R, in, 0.0, kSlow);
-        if (wait_ > kCloseSteps) next_stage();
-      } else if (stage_ == 3) {  // the giver lets go
-        set(R, arm_[R].pos, 0.0, kSlow);
-        if (wait_ > kOpenSteps) next_stage();
-      } else {  // and withdraws upwards
-        const double away[3] = {kMeet[0] - inward(P) * 0.06, kMeet[1], kMeet[2] + 0.08};
-        set(P, away, 1.0, kFast);
-        set(R, arm_[R].pos, 0.0, kSlow);
-        if (reached_[P]) next_phase();
-      }
+    case 2:
+      plan_exchange(env, goal);
       break;
-    }
-    case 3: {  // place: level the cube above the pad, lower it, let go, withdraw
-      home(P);
-      level(R, false, goal[R].quat);
-      const double z = stage_ == 0 ? pad[2] + 0.08 : g::kPadThickness + g::kCubeHalf + 0.004;
-      const double target[3] = {pad[0], pad[1], z};
-      double site[3];
-      site_for_item(env, R, task_.object, target, goal[R].quat, site);
-      if (stage_ == 0) {
-        set(R, site, 0.0, kFast);
-        if (reached_[R]) next_stage();
-      } else if (stage_ == 1) {
-        set(R, site, 0.0, kSlow);
-        if (settled(R)) next_stage();
-      } else if (stage_ == 2) {
-        set(R, arm_[R].pos, 1.0, kSlow);
-        if (wait_ > kOpenSteps) next_stage();
-      } else {
-        const double back[3] = {arm_[R].home_pos[0], pad[1], 0.10};
-        set(R, back, 1.0, kSlow);
-        if (reached_[R]) next_phase();
-      }
+    case 3:
+      plan_place(env, goal);
       break;
-    }
+  }
+}
+
+// The giver holds the cube at the meeting point; the receiver comes level from its side and
+// closes across the cube's top and bottom; the giver lets go and withdraws.
+void BimanualExpert::plan_exchange(const BimanualEnv& env, Goal goal[2]) {
+  const int P = task_.giver, R = 1 - task_.giver;
+  double cube[3];
+  env.item_pose(task_.object, cube, nullptr);
+  auto set = [&](int a, const double p[3], double grip, double speed) {
+    aim(goal[a], p, grip, speed);
+  };
+  top_down(natural_yaw(P, kMeet), goal[P].quat);
+  level(R, true, goal[R].quat);
+  double site[3];
+  site_for_item(env, P, task_.object, kMeet, goal[P].quat, site);
+  if (stage_ <= 3) set(P, site, stage_ == 3 ? 1.0 : 0.0, kFast);
+  const double pre[3] = {cube[0] + inward(P) * 0.12, cube[1], cube[2]};
+  const double in[3] = {cube[0] + inward(P) * 0.002, cube[1], cube[2]};
+  if (stage_ == 0) {  // both to the meeting point, the receiver a hand's length away
+    set(R, pre, 0.8, kFast);
+    if (settled(P) && settled(R)) next_stage();
+  } else if (stage_ == 1) {  // the receiver's fingers around the cube's top and bottom
+    set(R, in, 0.8, kSlow);
+    if (settled(R)) next_stage();
+  } else if (stage_ == 2) {
+    set(R, in, 0.0, kSlow);
+    if (wait_ > kCloseSteps) next_stage();
+  } else if (stage_ == 3) {  // the giver lets go
+    set(R, arm_[R].pos, 0.0, kSlow);
+    if (wait_ > kOpenSteps) next_stage();
+  } else {  // and withdraws upwards
+    const double away[3] = {kMeet[0] - inward(P) * 0.06, kMeet[1], kMeet[2] + 0.08};
+    set(P, away, 1.0, kFast);
+    set(R, arm_[R].pos, 0.0, kSlow);
+    if (reached_[P]) next_phase();
+  }
+}
+
+// The receiver turns the cube level above the pad, lowers it, lets go and withdraws; the
+// giver goes home.
+void BimanualExpert::plan_place(const BimanualEnv& env, Goal goal[2]) {
+  const int P = task_.giver, R = 1 - task_.giver;
+  double cube[3], pad[3];
+  env.item_pose(task_.object, cube, nullptr);
+  env.item_pose(task_.pad, pad, nullptr);
+  auto set = [&](int a, const double p[3], double grip, double speed) {
+    aim(goal[a], p, grip, speed);
+  };
+  go_home(goal[P], P);
+  level(R, false, goal[R].quat);
+  const double z = stage_ == 0 ? pad[2] + 0.08 : g::kPadThickness + g::kCubeHalf + 0.004;
+  const double target[3] = {pad[0], pad[1], z};
+  double site[3];
+  site_for_item(env, R, task_.object, target, goal[R].quat, site);
+  if (stage_ == 0) {
+    set(R, site, 0.0, kFast);
+    if (reached_[R]) next_stage();
+  } else if (stage_ == 1) {
+    set(R, site, 0.0, kSlow);
+    if (settled(R)) next_stage();
+  } else if (stage_ == 2) {
+    set(R, arm_[R].pos, 1.0, kSlow);
+    if (wait_ > kOpenSteps) next_stage();
+  } else {
+    const double back[3] = {arm_[R].home_pos[0], pad[1], 0.10};
+    set(R, back, 1.0, kSlow);
+    if (reached_[R]) next_phase();
   }
 }
 
@@ -292,10 +320,7 @@ void BimanualExpert::plan_insert(const BimanualEnv& env, Goal goal[2]) {
   const double hold[3] = {pp[0] + axis_sign * 0.02 * pm[0], pp[1] + axis_sign * 0.02 * pm[3],
                           pp[2] + axis_sign * 0.02 * pm[6]};
   auto set = [&](int a, const double p[3], double grip, double speed) {
-    std::copy(p, p + 3, goal[a].pos);
-    goal[a].grip = grip;
-    goal[a].speed = speed;
-    goal[a].tolerance = speed < kFast ? 0.004 : 0.01;  // tighter where it touches things
+    aim(goal[a], p, grip, speed);
   };
   ++wait_;
   switch (phase_) {

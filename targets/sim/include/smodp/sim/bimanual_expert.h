@@ -31,15 +31,19 @@ class BimanualExpert {
     double home_pos[3], home_quat[4];
     double grip = 1.0;
   };
-
- private:
+  // Where a phase sends an arm's grasp site, how fast, and how close counts as arrived.
   struct Goal {
     double pos[3], quat[4];
     double grip;
     double speed;      // metres per step along the path
     double tolerance;  // how close the real grasp site must come to count as arrived
   };
+
+ private:
   void plan_hand_over(const BimanualEnv& env, Goal goal[2]);
+  void go_home(Goal& g, int arm) const;
+  void plan_exchange(const BimanualEnv& env, Goal goal[2]);
+  void plan_place(const BimanualEnv& env, Goal goal[2]);
   void plan_insert(const BimanualEnv& env, Goal goal[2]);
   bool follow(const BimanualEnv& env, int arm, const Goal& goal);
   void next_stage() { ++stage_, wait_ = 0, reset_reached(); }
