@@ -15,8 +15,20 @@ int run_eval_via_dds(int argc, char** argv);  // cmd_node.cc
 
 int run_eval(int argc, char** argv) {
 #if SMODP_HAVE_SIM && SMODP_HAVE_DDS
-  for (int i = 1; i < argc; ++i)
-    if (std::string(argv[i]) == "--via-dds") return run_eval_via_dds(argc, argv);
+  bool via_dds_requested = false, bimanual = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    via_dds_requested = via_dds_requested || a == "--via-dds";
+    bimanual = bimanual || a == "--robot=bimanual" ||
+               (a == "--robot" && i + 1 < argc && std::string(argv[i + 1]) == "bimanual");
+  }
+  if (via_dds_requested && bimanual) {
+    std::fprintf(stderr,
+                 "smodp eval: error: --via-dds drives the single arm only; run "
+                 "--robot bimanual in process\n");
+    return 2;
+  }
+  if (via_dds_requested) return run_eval_via_dds(argc, argv);
 #endif
 #if SMODP_HAVE_SIM
   CLI::App app{
