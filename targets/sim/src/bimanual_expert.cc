@@ -145,7 +145,7 @@ bool BimanualExpert::follow(const BimanualEnv& env, int arm, const Goal& goal) {
   const double err =
       std::hypot(real[0] - goal.pos[0], real[1] - goal.pos[1], real[2] - goal.pos[2]);
   reached_[arm] = dist <= goal.speed && angle <= kTurn && err < goal.tolerance;
-  settled_steps_[arm] = reached_[arm] ? settled_steps_[arm] + 1 : 0;
+  settled_steps_[arm] += reached_[arm] ? 1 : 0;
   return reached_[arm];
 }
 

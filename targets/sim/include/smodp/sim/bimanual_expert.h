@@ -51,7 +51,8 @@ class BimanualExpert {
   void reset_reached() {
     for (int a = 0; a < 2; ++a) reached_[a] = false, settled_steps_[a] = 0;
   }
-  // Arrived and stayed a few steps (the arm has stopped swinging).
+  // Arrived on 8 steps of the stage, not necessarily in a row: motion noise makes a gripper
+  // flicker across the tolerance, and waiting for 8 in a row stalled the expert at 0.02 rad.
   bool settled(int arm) const { return settled_steps_[arm] >= 8; }
   double gauss();
 
