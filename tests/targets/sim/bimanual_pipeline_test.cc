@@ -113,6 +113,11 @@ TEST(BimanualEval, RunsARandomFourteenDimensionalPolicyAndRefusesOthers) {
       testing::run_command(cli("eval --episodes 1 --model " + dir + "/m.smodp 2>&1"));
   EXPECT_NE(other.status, 0);
   EXPECT_NE(other.out.find("--robot bimanual"), std::string::npos) << other.out;
+  // --robot is explained, and defaults to the single arm.
+  const auto help = testing::run_command(cli("sim collect --help"));
+  EXPECT_NE(help.out.find("--robot"), std::string::npos) << help.out;
+  EXPECT_NE(help.out.find("bimanual: two 6-DoF arms"), std::string::npos) << help.out;
+  EXPECT_NE(help.out.find("single"), std::string::npos) << help.out;
   const auto unknown =
       testing::run_command(cli("sim collect --robot tripod --demos 1 --out " + dir + "/x 2>&1"));
   EXPECT_NE(unknown.status, 0);
