@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "expert_geometry.h"
+#include "sim_random.h"
 
 namespace smodp::sim {
 namespace {
@@ -40,14 +41,11 @@ ScriptedExpert::ScriptedExpert(const Task& task, uint64_t seed, float noise)
     : task_(task), rng_(seed * 0x9E3779B97F4A7C15ULL + 1), noise_(noise) {}
 
 double ScriptedExpert::gauss() {
-  auto next = [&]() {
-    uint64_t z = (rng_ += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return static_cast<double>((z ^ (z >> 31)) >> 11) * 0x1p-53;
-  };
-  const double u1 = 1.0 - next(), u2 = next();
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * M_PI * u2);
+  // The experts keep the generator's state in their public type; Rng is internal.
+  Rng r(rng_);
+  const double g = r.gauss();
+  rng_ = r.state();
+  return g;
 }
 
 void ScriptedExpert::act(const SimEnv& env, float action[7], float executed[7]) {

@@ -1,6 +1,7 @@
 // A small seeded generator for the simulator (placements, expert noise): splitmix64.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <string>
 
@@ -18,6 +19,12 @@ class Rng {
   double unit() { return static_cast<double>(next() >> 11) * 0x1p-53; }
   float uniform(float lo, float hi) { return lo + static_cast<float>(unit()) * (hi - lo); }
   uint64_t below(uint64_t n) { return n ? next() % n : 0; }
+  // A standard normal sample (Box-Muller; the second of the pair is not kept).
+  double gauss() {
+    const double u1 = 1.0 - unit(), u2 = unit();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * M_PI * u2);
+  }
+  uint64_t state() const { return s_; }
 
  private:
   uint64_t s_;
