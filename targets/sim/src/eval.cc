@@ -191,58 +191,169 @@ std::string EvalResult::to_json() const {
   return j.dump(2);
 }
 
-EvalResult evaluate(const EvalOptions& o) {
-  const auto t0 = Clock::now();
-  const bool bimanual = o.robot == "bimanual";
-  if (!bimanual && o.robot != "single")
-    throw std::runtime_error("eval: unknown robot '" + o.robot + "' (single, bimanual)");
-  if (bimanual && o.goal_by_goal)
-    throw std::runtime_error("eval: --goal-by-goal is for the single arm's multi-goal tasks");
-  Suite suite;
+namespace {
+
+// What evaluate() decided before any worker starts: the robot, its tasks, the episodes to run
+// and the runner options.
+struct EvalPlan {
+  bool bimanual = false;
+  Suite suite;  // the single arm's
   std::vector<EvalTaskInfo> infos;
-  if (bimanual) {
-    infos = bimanual_eval_tasks(o.suite);
-  } else {
-    suite = make_suite(o.suite);
-    for (const auto& t : suite.tasks)
-      infos.push_back({t.name, t.instruction, static_cast<int>(t.goals.size())});
-  }
+  std::vector<int> tasks;
+  std::vector<Job> jobs;
+  sdk::RunnerOptions ro;
+  std::string sheet_dir;
+};
+
+std::vector<EvalTaskInfo> task_infos(const EvalOptions& o, EvalPlan* p) {
+  if (p->bimanual) return bimanual_eval_tasks(o.suite);
+  p->suite = make_suite(o.suite);
+  std::vector<EvalTaskInfo> infos;
+  for (const auto& t : p->suite.tasks)
+    infos.push_back({t.name, t.instruction, static_cast<int>(t.goals.size())});
+  return infos;
+}
+
+// Checks every option and the model (in this process, so a bad one fails early).
+EvalPlan plan_eval(const EvalOptions& o) {
+  EvalPlan p;
+  p.bimanual = o.robot == "bimanual";
+  if (!p.bimanual && o.robot != "single")
+    throw std::runtime_error("eval: unknown robot '" + o.robot + "' (single, bimanual)");
+  if (p.bimanual && o.goal_by_goal)
+    throw std::runtime_error("eval: --goal-by-goal is for the single arm's multi-goal tasks");
+  p.infos = task_infos(o, &p);
   if (o.episodes <= 0 || o.episodes > kInitialStatesPerTask)
     throw std::runtime_error("eval: --episodes must be in [1, 50] (the fixed initial states)");
-  std::vector<int> tasks = o.tasks;
-  if (tasks.empty())
-    for (size_t t = 0; t < infos.size(); ++t) tasks.push_back(static_cast<int>(t));
-  for (int t : tasks)
-    if (t < 0 || t >= static_cast<int>(infos.size()))
+  p.tasks = o.tasks;
+  if (p.tasks.empty())
+    for (size_t t = 0; t < p.infos.size(); ++t) p.tasks.push_back(static_cast<int>(t));
+  for (int t : p.tasks)
+    if (t < 0 || t >= static_cast<int>(p.infos.size()))
       throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range (" +
-                               std::to_string(infos.size()) + " tasks)");
-  sdk::RunnerOptions ro;
-  ro.policy.fp32 = o.fp32;
-  if (!runtime::parse_kernel_path(o.kernel.c_str(), &ro.policy.kernel))
+                               std::to_string(p.infos.size()) + " tasks)");
+  p.ro.policy.fp32 = o.fp32;
+  if (!runtime::parse_kernel_path(o.kernel.c_str(), &p.ro.policy.kernel))
     throw std::runtime_error("eval: unknown kernel '" + o.kernel + "'");
-  {  // fail early, in this process, for a bad model
-    std::unique_ptr<sdk::PolicyRunner> probe;
-    if (const auto s = sdk::PolicyRunner::load(o.model, ro, &probe); !s.ok())
-      throw std::runtime_error(s.message);
-    if (bimanual)
-      check_bimanual_model(probe->config(), o.model);
-    else
-      check_model(probe->config(), o.model);
-  }
-  std::vector<Job> jobs;
+  std::unique_ptr<sdk::PolicyRunner> probe;
+  if (const auto s = sdk::PolicyRunner::load(o.model, p.ro, &probe); !s.ok())
+    throw std::runtime_error(s.message);
+  if (p.bimanual)
+    check_bimanual_model(probe->config(), o.model);
+  else
+    check_model(probe->config(), o.model);
   const int first_state = o.training_states ? kInitialStatesPerTask : 0;
   for (int e = 0; e < o.episodes; ++e)
-    for (int t : tasks) jobs.push_back({t, first_state + e});
-  int workers = o.workers > 0 ? o.workers : static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
-  workers = std::max(1, std::min<int>(workers, static_cast<int>(jobs.size())));
-  const std::string sheet_dir = o.contact_sheet.empty() ? "" : o.contact_sheet + ".parts";
-  if (!sheet_dir.empty()) {
-    std::filesystem::remove_all(sheet_dir);
-    std::filesystem::create_directories(sheet_dir);
+    for (int t : p.tasks) p.jobs.push_back({t, first_state + e});
+  p.sheet_dir = o.contact_sheet.empty() ? "" : o.contact_sheet + ".parts";
+  if (!p.sheet_dir.empty()) {
+    std::filesystem::remove_all(p.sheet_dir);
+    std::filesystem::create_directories(p.sheet_dir);
   }
+  return p;
+}
 
-  // Worker processes, each with its own policy (the model pages are shared) and renderer;
-  // one JSON line per finished episode comes back through a pipe.
+// A worker process's life: its own policy (the model pages are shared) and environments
+// (made after the fork, as their renderers must be), every workers-th job, one JSON line per
+// finished episode into fd. Returns the exit status.
+int run_worker(const EvalOptions& o, const EvalPlan& p, int w, int workers, int fd) {
+  int rc = 0;
+  try {
+    std::unique_ptr<sdk::PolicyRunner> runner;
+    if (const auto s = sdk::PolicyRunner::load(o.model, p.ro, &runner); !s.ok())
+      throw std::runtime_error(s.message);
+    std::unique_ptr<EpisodeRunner> episodes;
+    if (p.bimanual)
+      episodes = make_bimanual_runner(o.suite);
+    else
+      episodes = std::make_unique<SingleRunner>(p.suite);
+    for (size_t j = w; j < p.jobs.size(); j += workers) {
+      const Job& job = p.jobs[j];
+      std::unique_ptr<SheetStrip> strip;
+      if (!p.sheet_dir.empty() && static_cast<int>(j) < o.sheet_episodes)
+        strip = std::make_unique<SheetStrip>(p.sheet_dir, static_cast<int>(j),
+                                             p.infos[job.task].instruction);
+      const auto r = episodes->run(*runner, job.task, job.episode, o, strip.get());
+      const std::string line = json{{"task", job.task},
+                                    {"episode", job.episode},
+                                    {"success", r.success},
+                                    {"unstable", r.unstable},
+                                    {"steps", r.steps},
+                                    {"act_ms", r.act_ms},
+                                    {"goals_reached", r.goals_reached}}
+                                   .dump() +
+                               "\n";
+      if (::write(fd, line.data(), line.size()) != static_cast<ssize_t>(line.size())) rc = 1;
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "\neval worker: %s\n", e.what());
+    rc = 1;
+  }
+  return rc;
+}
+
+// Reads the workers' episode lines until every worker has closed its end of the pipe.
+void read_episodes(int fd, const EvalOptions& o, const EvalPlan& p, Clock::time_point t0,
+                   std::vector<TaskResult>* per, std::vector<double>* act_ms, int* unstable) {
+  std::string buf;
+  char tmp[4096];
+  ssize_t n;
+  int done = 0;
+  ProgressLine progress(o.progress, static_cast<int>(p.jobs.size()));
+  while ((n = ::read(fd, tmp, sizeof(tmp))) > 0) {
+    buf.append(tmp, static_cast<size_t>(n));
+    size_t nl;
+    while ((nl = buf.find('\n')) != std::string::npos) {
+      const json j = json::parse(buf.substr(0, nl));
+      buf.erase(0, nl + 1);
+      TaskResult& tr = (*per)[j["task"].get<int>()];
+      tr.episodes += 1;
+      tr.successes += j["success"].get<bool>();
+      *unstable += j["unstable"].get<bool>();
+      tr.mean_steps += j["steps"].get<int>();
+      tr.goals_reached += j["goals_reached"].get<int>();
+      for (double x : j["act_ms"]) act_ms->push_back(x);
+      ++done;
+      const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+      int succ = 0;
+      for (const auto& t : *per) succ += t.successes;
+      progress.update(done, "eval %s: %d/%zu episodes, %d successes (%.0f%%)  %.0f s",
+                      o.suite.c_str(), done, p.jobs.size(), succ, 100.0 * succ / done, s);
+    }
+  }
+  progress.finish();
+}
+
+// The per-task sums into the report, in the order the tasks were asked for.
+void summarise(const EvalPlan& p, const std::vector<TaskResult>& per, std::vector<double> act_ms,
+               EvalResult* res) {
+  for (int t : p.tasks) {
+    TaskResult tr = per[t];
+    tr.name = p.infos[t].name;
+    tr.instruction = p.infos[t].instruction;
+    tr.goals_per_episode = p.infos[t].goals;
+    if (tr.episodes) tr.mean_steps /= tr.episodes;
+    res->goals += tr.goals_per_episode * tr.episodes;
+    res->goals_reached += tr.goals_reached;
+    res->episodes += tr.episodes;
+    res->successes += tr.successes;
+    res->tasks.push_back(tr);
+  }
+  res->success_rate = res->episodes ? static_cast<double>(res->successes) / res->episodes : 0.0;
+  res->chunks = static_cast<int64_t>(act_ms.size());
+  if (!act_ms.empty()) {
+    std::nth_element(act_ms.begin(), act_ms.begin() + act_ms.size() / 2, act_ms.end());
+    res->act_ms_median = act_ms[act_ms.size() / 2];
+  }
+}
+
+}  // namespace
+
+EvalResult evaluate(const EvalOptions& o) {
+  const auto t0 = Clock::now();
+  const EvalPlan p = plan_eval(o);
+  int workers = o.workers > 0 ? o.workers : static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
+  workers = std::max(1, std::min<int>(workers, static_cast<int>(p.jobs.size())));
   int fds[2];
   if (::pipe(fds) != 0) throw std::runtime_error("eval: pipe failed");
   std::vector<pid_t> pids;
@@ -251,40 +362,7 @@ EvalResult evaluate(const EvalOptions& o) {
     if (pid < 0) throw std::runtime_error("eval: fork failed");
     if (pid == 0) {
       ::close(fds[0]);
-      int rc = 0;
-      try {
-        std::unique_ptr<sdk::PolicyRunner> runner;
-        if (const auto s = sdk::PolicyRunner::load(o.model, ro, &runner); !s.ok())
-          throw std::runtime_error(s.message);
-        // Environments (and their renderers) are made here, after the fork.
-        std::unique_ptr<EpisodeRunner> episodes;
-        if (bimanual)
-          episodes = make_bimanual_runner(o.suite);
-        else
-          episodes = std::make_unique<SingleRunner>(suite);
-        for (size_t j = w; j < jobs.size(); j += workers) {
-          const Job& job = jobs[j];
-          std::unique_ptr<SheetStrip> strip;
-          if (!sheet_dir.empty() && static_cast<int>(j) < o.sheet_episodes)
-            strip = std::make_unique<SheetStrip>(sheet_dir, static_cast<int>(j),
-                                                 infos[job.task].instruction);
-          const auto r = episodes->run(*runner, job.task, job.episode, o, strip.get());
-          const std::string line = json{{"task", job.task},
-                                        {"episode", job.episode},
-                                        {"success", r.success},
-                                        {"unstable", r.unstable},
-                                        {"steps", r.steps},
-                                        {"act_ms", r.act_ms},
-                                        {"goals_reached", r.goals_reached}}
-                                       .dump() +
-                                   "\n";
-          if (::write(fds[1], line.data(), line.size()) != static_cast<ssize_t>(line.size()))
-            rc = 1;
-        }
-      } catch (const std::exception& e) {
-        std::fprintf(stderr, "\neval worker: %s\n", e.what());
-        rc = 1;
-      }
+      const int rc = run_worker(o, p, w, workers, fds[1]);
       ::close(fds[1]);
       ::_exit(rc);
     }
@@ -295,62 +373,19 @@ EvalResult evaluate(const EvalOptions& o) {
   res.training_states = o.training_states;
   res.goal_by_goal = o.goal_by_goal;
   res.robot = o.robot;
-  std::vector<TaskResult> per(infos.size());
+  std::vector<TaskResult> per(p.infos.size());
   std::vector<double> act_ms;
-  std::string buf;
-  char tmp[4096];
-  ssize_t n;
-  int done = 0;
-  ProgressLine progress(o.progress, static_cast<int>(jobs.size()));
-  while ((n = ::read(fds[0], tmp, sizeof(tmp))) > 0) {
-    buf.append(tmp, static_cast<size_t>(n));
-    size_t nl;
-    while ((nl = buf.find('\n')) != std::string::npos) {
-      const json j = json::parse(buf.substr(0, nl));
-      buf.erase(0, nl + 1);
-      TaskResult& tr = per[j["task"].get<int>()];
-      tr.episodes += 1;
-      tr.successes += j["success"].get<bool>();
-      res.unstable_episodes += j["unstable"].get<bool>();
-      tr.mean_steps += j["steps"].get<int>();
-      tr.goals_reached += j["goals_reached"].get<int>();
-      for (double x : j["act_ms"]) act_ms.push_back(x);
-      ++done;
-      const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-      int succ = 0;
-      for (const auto& p : per) succ += p.successes;
-      progress.update(done, "eval %s: %d/%zu episodes, %d successes (%.0f%%)  %.0f s",
-                      o.suite.c_str(), done, jobs.size(), succ, 100.0 * succ / done, s);
-    }
-  }
+  read_episodes(fds[0], o, p, t0, &per, &act_ms, &res.unstable_episodes);
   ::close(fds[0]);
   bool failed = false;
-  for (pid_t p : pids) {
+  for (pid_t pid : pids) {
     int st = 0;
-    ::waitpid(p, &st, 0);
+    ::waitpid(pid, &st, 0);
     failed = failed || !WIFEXITED(st) || WEXITSTATUS(st) != 0;
   }
-  progress.finish();
   if (failed) throw std::runtime_error("eval: a worker failed (see above)");
-  for (int t : tasks) {
-    TaskResult tr = per[t];
-    tr.name = infos[t].name;
-    tr.instruction = infos[t].instruction;
-    tr.goals_per_episode = infos[t].goals;
-    if (tr.episodes) tr.mean_steps /= tr.episodes;
-    res.goals += tr.goals_per_episode * tr.episodes;
-    res.goals_reached += tr.goals_reached;
-    res.episodes += tr.episodes;
-    res.successes += tr.successes;
-    res.tasks.push_back(tr);
-  }
-  res.success_rate = res.episodes ? static_cast<double>(res.successes) / res.episodes : 0.0;
-  res.chunks = static_cast<int64_t>(act_ms.size());
-  if (!act_ms.empty()) {
-    std::nth_element(act_ms.begin(), act_ms.begin() + act_ms.size() / 2, act_ms.end());
-    res.act_ms_median = act_ms[act_ms.size() / 2];
-  }
-  if (!sheet_dir.empty()) assemble_contact_sheet(sheet_dir, o.contact_sheet, o.sheet_episodes);
+  summarise(p, per, std::move(act_ms), &res);
+  if (!p.sheet_dir.empty()) assemble_contact_sheet(p.sheet_dir, o.contact_sheet, o.sheet_episodes);
   res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return res;
 }
