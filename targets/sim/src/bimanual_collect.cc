@@ -143,11 +143,7 @@ CollectResult collect_bimanual(const CollectOptions& opts) {
       o, tasks, static_cast<int>(tasks.size()) * o.demos_per_task,
       [&](int t, int fd) { return collect_bimanual_task(suite, t, o, noise, fd); }, &res,
       &annotations);
-  std::vector<CollectedTask> lists;
-  for (int t : tasks)
-    lists.push_back(
-        {suite.tasks[t].name, suite.tasks[t].instruction, suite.tasks[t].skill_labels()});
-  write_lists(o.out_dir, annotations, lists);
+  write_suite_lists(o.out_dir, annotations, suite, tasks);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }

@@ -43,6 +43,16 @@ struct CollectedTask {
 // annotations.json, tasks.json ([{name, instruction}]) and skills.json (every label, sorted).
 void write_lists(const std::string& out_dir, const nlohmann::json& annotations,
                  const std::vector<CollectedTask>& tasks);
+// The same, for the collected tasks (indices into suite.tasks) of either robot's suite.
+template <typename SuiteT>
+void write_suite_lists(const std::string& out_dir, const nlohmann::json& annotations,
+                       const SuiteT& suite, const std::vector<int>& tasks) {
+  std::vector<CollectedTask> lists;
+  for (int t : tasks)
+    lists.push_back(
+        {suite.tasks[t].name, suite.tasks[t].instruction, suite.tasks[t].skill_labels()});
+  write_lists(out_dir, annotations, lists);
+}
 // Validates the options every collection shares and creates the output directory.
 void check_options(const CollectOptions& o);
 
