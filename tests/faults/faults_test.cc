@@ -285,6 +285,24 @@ TEST_F(Faults, SimCollectOnAFullDiskFailsClearlyAndLeavesNoPartialFile) {
     ADD_FAILURE() << "left behind: " << e.path();
 }
 
+// The disk fills after one task's file: that file is complete (HDF5 flushes a compressed
+// dataset only when it is closed, so an unchecked close once committed a file with holes), and
+// no worker report is left behind.
+TEST_F(Faults, SimCollectOnADiskThatFillsMidwayKeepsOnlyCompleteTaskFiles) {
+  const std::string ref = dir_ + "/ref";
+  ASSERT_EQ(wait_exit(spawn(collect_args(ref), dir_ + "/ref.log")), 0) << slurp(dir_ + "/ref.log");
+  SmallDisk disk(dir_ + "/disk", 240 * 1024);  // room for one ~155 KiB task file, not two
+  if (!disk.mounted()) GTEST_SKIP() << "needs a tmpfs: a per-file size limit never fills midway";
+  const Child c = spawn(collect_args(dir_ + "/disk/data"), dir_ + "/full.log");
+  EXPECT_NE(wait_exit(c), 0);
+  EXPECT_NE(slurp(c.log).find("a worker failed"), std::string::npos) << slurp(c.log);
+  for (const auto& e : fs::directory_iterator(dir_ + "/disk/data")) {
+    EXPECT_EQ(e.path().extension(), ".hdf5") << "left behind: " << e.path();
+    EXPECT_TRUE(fs::exists(ref + "/" + e.path().filename().string())) << e.path();
+  }
+  expect_complete_or_absent(dir_ + "/disk/data", ref, 0);
+}
+
 TEST_F(Faults, TrainOnAFullDiskFailsClearlyAndLeavesNoPartialCheckpoint) {
   ASSERT_EQ(wait_exit(spawn(collect_args(dir_ + "/data", "64"), dir_ + "/c.log")), 0);
   std::unique_ptr<SmallDisk> disk;

@@ -56,8 +56,7 @@ bool record(const BimanualTask& task, const BimanualState& init, int image_size,
 void write_episode(const std::string& path, const BimanualTask& task, const BimanualEpisode& ep,
                    int S) {
   models::AtomicFile file(path);  // never a truncated file under the final name
-  const hid_t f = H5Fcreate(file.temp_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (f < 0) throw std::runtime_error("sim collect: cannot create " + file.temp_path());
+  const hid_t f = create_file(file.temp_path());
   string_attr(f, "language_instruction", task.instruction);
   string_attr(f, "task", task.name);
   string_attr(f, "skills", json(task.skill_labels()).dump());
@@ -75,8 +74,8 @@ void write_episode(const std::string& path, const BimanualTask& task, const Bima
   dataset(obs, "qvel", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {T, D}, ep.qvel.data(), false);
   dataset(f, "action", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {T, D}, ep.action.data(), false);
   dataset(f, "skill_index", H5T_STD_I32LE, H5T_NATIVE_INT, {T}, ep.skill.data(), false);
-  H5Gclose(images), H5Gclose(obs);
-  if (H5Fclose(f) < 0) throw std::runtime_error("sim collect: cannot finish " + path);
+  close_group(images, "observations/images"), close_group(obs, "observations");
+  finish_file(f, path);
   file.commit();
 }
 

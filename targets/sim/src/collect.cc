@@ -81,7 +81,7 @@ void write_demo(hid_t data, int index, const Episode& ep, int S) {
   dataset(g, "skill_index", H5T_STD_I32LE, H5T_NATIVE_INT, {T}, ep.skill.data(), false);
   number_attr(g, "num_samples", static_cast<double>(T));
   number_attr(g, "init_state_index", ep.state_index);
-  H5Gclose(obs), H5Gclose(g);
+  close_group(obs, "obs"), close_group(g, "demo");
 }
 
 struct TaskOutput {
@@ -99,8 +99,7 @@ TaskOutput collect_task(const Suite& suite, int t, const CollectOptions& o, int 
   // Written under a temporary name and moved into place once complete: a killed or failed
   // collection never leaves a truncated file for the trainer to pick up (docs/reliability.md).
   models::AtomicFile file(out.file);
-  const hid_t f = H5Fcreate(file.temp_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (f < 0) throw std::runtime_error("sim collect: cannot create " + file.temp_path());
+  const hid_t f = create_file(file.temp_path());
   const hid_t data = H5Gcreate2(f, "data", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   const auto labels = task.skill_labels();
   const json problem = {{"problem_name", task.name}, {"language_instruction", task.instruction}};
@@ -138,8 +137,8 @@ TaskOutput collect_task(const Suite& suite, int t, const CollectOptions& o, int 
     report_progress(progress_fd);
   }
   number_attr(data, "total", static_cast<double>(out.steps));
-  H5Gclose(data);
-  if (H5Fclose(f) < 0) throw std::runtime_error("sim collect: cannot finish " + out.file);
+  close_group(data, "data");
+  finish_file(f, out.file);
   file.commit();
   return out;
 }

@@ -28,14 +28,14 @@ void string_attr(hid_t obj, const char* name, const std::string& value) {
   const hid_t space = H5Screate(H5S_SCALAR);
   const hid_t attr = H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT);
   check(H5Awrite(attr, type, value.c_str()), name);
-  H5Aclose(attr), H5Sclose(space), H5Tclose(type);
+  check(H5Aclose(attr), name), H5Sclose(space), H5Tclose(type);
 }
 
 void number_attr(hid_t obj, const char* name, double value) {
   const hid_t space = H5Screate(H5S_SCALAR);
   const hid_t attr = H5Acreate2(obj, name, H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT);
   check(H5Awrite(attr, H5T_NATIVE_DOUBLE, &value), name);
-  H5Aclose(attr), H5Sclose(space);
+  check(H5Aclose(attr), name), H5Sclose(space);
 }
 
 void dataset(hid_t parent, const char* name, hid_t file_type, hid_t mem_type,
@@ -51,7 +51,28 @@ void dataset(hid_t parent, const char* name, hid_t file_type, hid_t mem_type,
   const hid_t ds = H5Dcreate2(parent, name, file_type, space, H5P_DEFAULT, plist, H5P_DEFAULT);
   if (ds < 0) throw std::runtime_error(std::string("sim collect: cannot create dataset ") + name);
   check(H5Dwrite(ds, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), name);
-  H5Dclose(ds), H5Pclose(plist), H5Sclose(space);
+  // A compressed dataset's chunks reach the disk only when it is closed: a full disk shows here.
+  check(H5Dclose(ds), name), H5Pclose(plist), H5Sclose(space);
+}
+
+hid_t create_file(const std::string& path) {
+  // H5F_CLOSE_SEMI: closing the file with an object still open fails instead of deferring the
+  // flush to the process's exit, where its errors would go unseen after the file was committed.
+  const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
+  H5Pset_fclose_degree(fapl, H5F_CLOSE_SEMI);
+  const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
+  H5Pclose(fapl);
+  if (f < 0) throw std::runtime_error("sim collect: cannot create " + path);
+  return f;
+}
+
+void close_group(hid_t g, const std::string& what) {
+  check(H5Gclose(g), what);
+}
+
+void finish_file(hid_t f, const std::string& path) {
+  if (H5Fflush(f, H5F_SCOPE_LOCAL) < 0 || H5Fclose(f) < 0)
+    throw std::runtime_error("sim collect: cannot finish " + path);
 }
 
 std::vector<Segment> segments(const std::vector<int>& skill) {
@@ -189,9 +210,16 @@ void run_workers(const CollectOptions& o, const std::vector<int>& tasks, int tot
     ::waitpid(p, &status, 0);
     failed = failed || !WIFEXITED(status) || WEXITSTATUS(status) != 0;
   }
-  if (failed) throw std::runtime_error("sim collect: a worker failed (see above)");
+  const auto part_path = [&](int w) {
+    return o.out_dir + "/.collect_part_" + std::to_string(w) + ".json";
+  };
+  if (failed) {
+    // The workers that finished leave complete task files; their reports are only scratch.
+    for (int w = 0; w < workers; ++w) std::remove(part_path(w).c_str());
+    throw std::runtime_error("sim collect: a worker failed (see above)");
+  }
   for (int w = 0; w < workers; ++w) {
-    const std::string p = o.out_dir + "/.collect_part_" + std::to_string(w) + ".json";
+    const std::string p = part_path(w);
     std::ifstream f(p);
     const json part = json::parse(f);
     std::remove(p.c_str());

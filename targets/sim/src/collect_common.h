@@ -22,6 +22,11 @@ void number_attr(hid_t obj, const char* name, double value);
 // `compress`: gzip, one frame per chunk (random access for training).
 void dataset(hid_t parent, const char* name, hid_t file_type, hid_t mem_type,
              const std::vector<hsize_t>& dims, const void* data, bool compress);
+// A new file whose close fails while any object in it is still open.
+hid_t create_file(const std::string& path);
+void close_group(hid_t g, const std::string& what);
+// Flushes and closes; throws naming `path` if either fails (e.g. the disk is full).
+void finish_file(hid_t f, const std::string& path);
 
 // Skill segments of an episode: runs of equal skill index, as [start, end) steps.
 struct Segment {
