@@ -15,19 +15,9 @@ int run_eval_via_dds(int argc, char** argv);  // cmd_node.cc
 
 int run_eval(int argc, char** argv) {
 #if SMODP_HAVE_SIM && SMODP_HAVE_DDS
-  bool via_dds_requested = false, bimanual = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    via_dds_requested = via_dds_requested || a == "--via-dds";
-    bimanual = bimanual || a == "--robot=bimanual" ||
-               (a == "--robot" && i + 1 < argc && std::string(argv[i + 1]) == "bimanual");
-  }
-  if (via_dds_requested && bimanual) {
-    std::fprintf(stderr,
-                 "smodp eval: error: --via-dds drives the single arm only; run "
-                 "--robot bimanual in process\n");
-    return 2;
-  }
+  bool via_dds_requested = false;
+  for (int i = 1; i < argc; ++i)
+    via_dds_requested = via_dds_requested || argv[i] == std::string("--via-dds");
   if (via_dds_requested) return run_eval_via_dds(argc, argv);
 #endif
 #if SMODP_HAVE_SIM

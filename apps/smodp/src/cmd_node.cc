@@ -15,6 +15,7 @@
 #include "smodp/runtime/tools.h"
 #endif
 #if SMODP_HAVE_DDS && SMODP_HAVE_SIM
+#include "smodp/sim/bimanual_tasks.h"
 #include "smodp/sim/dds_robot.h"
 #endif
 
@@ -121,6 +122,18 @@ int run_node(int argc, char** argv) {
 #if SMODP_HAVE_DDS && SMODP_HAVE_SIM
 namespace {
 
+void add_robot_choice(CLI::App& app, std::string* robot, std::string* suite) {
+  app.add_option("--robot", *robot,
+                 "single: the LIBERO-like gripper; bimanual: the two 6-DoF arms (cameras "
+                 "rt/robot/<cam_high|cam_low|cam_left_wrist|cam_right_wrist>/image_raw and the "
+                 "14 joints of sdk/config/node_bimanual.json; lockstep only)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"single", "bimanual"}));
+  app.add_option("--suite", *suite,
+                 "multi, long or ood for the single arm (default multi); bimanual for the "
+                 "bimanual robot (its default)");
+}
+
 void add_robot_options(CLI::App& app, sim::DdsRobotOptions* r, sim::DdsEvalOptions* d) {
   app.add_option("--domain,-d", r->domain, "DDS domain id")->capture_default_str();
   app.add_option("--image-size", d->image_size,
@@ -202,7 +215,8 @@ int run_eval_via_dds(int argc, char** argv) {
   app.add_option("--model,-m", o.model,
                  "the node's .smodp (optional: fixes the camera resolution, checked early)")
       ->check(CLI::ExistingFile);
-  app.add_option("--suite", o.suite, "multi, long or ood")->capture_default_str();
+  std::string suite;
+  add_robot_choice(app, &o.robot, &suite);
   app.add_option("--episodes", o.episodes, "episodes per task (initial states 0..N-1)")
       ->capture_default_str();
   app.add_option("--tasks", o.tasks, "task indices (default: all)");
@@ -220,6 +234,7 @@ int run_eval_via_dds(int argc, char** argv) {
     return 1;
   }
   o.progress = !quiet;
+  o.suite = suite.empty() ? sim::default_suite(o.robot) : suite;
   try {
     return print_dds_eval(sim::evaluate_via_dds(o, d), json_out);
   } catch (const std::exception& e) {
@@ -241,7 +256,8 @@ int run_sim_serve(int argc, char** argv) {
   int task = -1, episode = 0;
   double rate = 0, duration = 60;
   std::string json_out;
-  app.add_option("--suite", o.suite, "multi, long or ood")->capture_default_str();
+  std::string suite;
+  add_robot_choice(app, &o.robot, &suite);
   app.add_option("--task", task, "task index (default: every task)");
   app.add_option("--episode", episode, "first initial state")->capture_default_str();
   app.add_option("--episodes", o.episodes, "episodes per task")->capture_default_str();
@@ -255,8 +271,13 @@ int run_sim_serve(int argc, char** argv) {
   o.episodes = 1;
   CLI11_PARSE(app, argc, argv);
   o.progress = true;
+  o.suite = suite.empty() ? sim::default_suite(o.robot) : suite;
   if (task >= 0) o.tasks = {task};
   try {
+    if (rate > 0 && o.robot == "bimanual")
+      throw std::runtime_error(
+          "--rate streams the single arm only; the bimanual robot runs "
+          "lockstep (leave out --rate)");
     if (rate <= 0) {
       d.first_episode = episode;
       return print_dds_eval(sim::evaluate_via_dds(o, d), json_out);

@@ -2,11 +2,15 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
+#include "eval_internal.h"
 #include "progress_line.h"
 #include "smodp/sdk/policy_runner.h"
+#include "smodp/sim/bimanual_env.h"
 #include "smodp/sim/dds_robot.h"
 
 namespace smodp::sim {
@@ -43,7 +47,9 @@ void add_smoothness(const DdsEvalResult& r, nlohmann::json* out) {
     clipped += e.clipped_actions;
     late += e.late_ticks;
   }
-  j["mean_sq_jerk"] = r.episodes.empty() ? 0.0 : jerk / r.episodes.size();
+  // The hand's jerk comes from the single arm's position deltas; joint targets have none.
+  if (r.eval.robot != "bimanual")
+    j["mean_sq_jerk"] = r.episodes.empty() ? 0.0 : jerk / r.episodes.size();
   j["steps"] = steps;
   j["no_action_steps"] = idle;
   j["no_action_share"] = steps ? static_cast<double>(idle) / steps : 0.0;
@@ -86,34 +92,80 @@ std::string DdsEvalResult::to_json() const {
   return j.dump(2);
 }
 
+namespace {
+
+// What the DDS eval needs of a robot: its tasks for the report and one episode through the
+// node. Each keeps the environment of the last task it ran.
+struct DdsEpisodes {
+  std::vector<EvalTaskInfo> tasks;
+  std::function<DdsEpisode(int t, int e)> run;
+};
+
+DdsEpisodes single_arm_episodes(const EvalOptions& o, DdsRobot* robot, int image_size) {
+  auto suite = std::make_shared<Suite>(make_suite(o.suite));
+  auto env = std::make_shared<std::unique_ptr<SimEnv>>();
+  auto env_task = std::make_shared<int>(-1);
+  DdsEpisodes d;
+  for (const auto& t : suite->tasks) d.tasks.push_back({t.name, t.instruction, 1});
+  d.run = [=](int t, int e) {
+    if (t != *env_task) {
+      *env = std::make_unique<SimEnv>(suite->tasks[t], image_size);
+      *env_task = t;
+    }
+    return robot->run_episode(**env, *suite, t, e, o.seed);
+  };
+  return d;
+}
+
+DdsEpisodes bimanual_episodes(const EvalOptions& o, DdsRobot* robot, int image_size) {
+  auto suite = std::make_shared<BimanualSuite>(make_bimanual_suite(o.suite));
+  auto env = std::make_shared<std::unique_ptr<BimanualEnv>>();
+  auto env_task = std::make_shared<int>(-1);
+  DdsEpisodes d;
+  d.tasks = bimanual_eval_tasks(o.suite);
+  d.run = [=](int t, int e) {
+    if (t != *env_task) {
+      *env = std::make_unique<BimanualEnv>(suite->tasks[t], image_size);
+      *env_task = t;
+    }
+    return robot->run_bimanual_episode(**env, *suite, t, e, o.seed);
+  };
+  return d;
+}
+
+// The model's camera resolution, chunk horizon and n_exec, checked against the robot.
+void probe_model(const EvalOptions& o, int* image_size, int* horizon, int* n_exec) {
+  std::unique_ptr<sdk::PolicyRunner> probe;
+  if (const auto s = sdk::PolicyRunner::load(o.model, sdk::RunnerOptions{}, &probe); !s.ok())
+    throw std::runtime_error(s.message);
+  const auto& c = probe->config();
+  if (o.robot == "bimanual")
+    check_bimanual_model(c, o.model);
+  else if (c.action_dim != 7 || c.proprio_dim != 9 || c.n_views != 2)
+    throw std::runtime_error(o.model + ": not a policy for the simulated robot");
+  if (*image_size <= 0) *image_size = c.image_size;
+  *horizon = c.horizon;
+  *n_exec = o.n_exec > 0 ? std::min(o.n_exec, c.horizon) : c.n_exec;
+}
+
+}  // namespace
+
 DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
-  const Suite suite = make_suite(o.suite);
+  if (o.robot != "single" && o.robot != "bimanual")
+    throw std::runtime_error("eval: unknown robot '" + o.robot + "' (single, bimanual)");
   if (o.episodes <= 0 || d.first_episode < 0)
     throw std::runtime_error("eval: --episodes must be >= 1 and the first episode >= 0");
-  std::vector<int> tasks = o.tasks;
-  if (tasks.empty())
-    for (size_t t = 0; t < suite.tasks.size(); ++t) tasks.push_back(static_cast<int>(t));
-  for (int t : tasks)
-    if (t < 0 || t >= static_cast<int>(suite.tasks.size()))
-      throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range");
   int image_size = d.image_size, horizon = 0, n_exec = 0;
-  if (!o.model.empty()) {  // only to render at the model's resolution and fail early
-    std::unique_ptr<sdk::PolicyRunner> probe;
-    if (const auto s = sdk::PolicyRunner::load(o.model, sdk::RunnerOptions{}, &probe); !s.ok())
-      throw std::runtime_error(s.message);
-    const auto& c = probe->config();
-    if (c.action_dim != 7 || c.proprio_dim != 9 || c.n_views != 2)
-      throw std::runtime_error(o.model + ": not a policy for the simulated robot");
-    if (image_size <= 0) image_size = c.image_size;
-    horizon = c.horizon;
-    n_exec = o.n_exec > 0 ? std::min(o.n_exec, c.horizon) : c.n_exec;
-  }
+  if (!o.model.empty()) probe_model(o, &image_size, &horizon, &n_exec);
   if (image_size <= 0) image_size = 128;
   DdsRobotOptions ro = d.robot;
+  ro.robot = o.robot;
   if (o.n_exec > 0) ro.n_exec = o.n_exec;
   if (ro.realtime.rate_hz > 0) {
+    if (o.robot == "bimanual")
+      throw std::runtime_error("eval --via-dds --rate: the bimanual robot runs lockstep only");
     if (horizon == 0)
       throw std::runtime_error(
           "eval --via-dds --rate: give --model (the chunk horizon and n_exec)");
@@ -121,24 +173,29 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
     ro.realtime.n_exec = n_exec;
   }
   DdsRobot robot(ro);
+  const DdsEpisodes robot_episodes = o.robot == "bimanual"
+                                         ? bimanual_episodes(o, &robot, image_size)
+                                         : single_arm_episodes(o, &robot, image_size);
+  std::vector<int> tasks = o.tasks;
+  const int n_tasks = static_cast<int>(robot_episodes.tasks.size());
+  if (tasks.empty())
+    for (int t = 0; t < n_tasks; ++t) tasks.push_back(t);
+  for (int t : tasks)
+    if (t < 0 || t >= n_tasks)
+      throw std::runtime_error("eval: task index " + std::to_string(t) + " out of range");
   if (!robot.wait_for_node(ro.node_timeout))
     throw std::runtime_error("eval --via-dds: no node publishes chunks on domain " +
                              std::to_string(ro.domain) + " (start `smodp node`)");
   DdsEvalResult res;
   res.realtime = ro.realtime;
-  std::vector<TaskResult> per(suite.tasks.size());
+  std::vector<TaskResult> per(n_tasks);
   std::vector<double> inference, round_trip;
-  std::unique_ptr<SimEnv> env;
-  int env_task = -1, done = 0, succ = 0;
+  int done = 0, succ = 0;
   const size_t total = static_cast<size_t>(o.episodes) * tasks.size();
   ProgressLine progress(o.progress, static_cast<int>(total));
   for (int e = d.first_episode; e < d.first_episode + o.episodes; ++e) {
     for (int t : tasks) {
-      if (t != env_task) {
-        env = std::make_unique<SimEnv>(suite.tasks[t], image_size);
-        env_task = t;
-      }
-      DdsEpisode ep = robot.run_episode(*env, suite, t, e, o.seed);
+      DdsEpisode ep = robot_episodes.run(t, e);
       per[t].episodes++;
       per[t].successes += ep.success;
       per[t].mean_steps += ep.steps;
@@ -159,8 +216,8 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
   progress.finish();
   for (int t : tasks) {
     TaskResult tr = per[t];
-    tr.name = suite.tasks[t].name;
-    tr.instruction = suite.tasks[t].instruction;
+    tr.name = robot_episodes.tasks[t].name;
+    tr.instruction = robot_episodes.tasks[t].instruction;
     if (tr.episodes) tr.mean_steps /= tr.episodes;
     res.eval.episodes += tr.episodes;
     res.eval.successes += tr.successes;
@@ -171,6 +228,7 @@ DdsEvalResult evaluate_via_dds(const EvalOptions& o, const DdsEvalOptions& d) {
   res.eval.act_ms_median = median(inference);
   res.round_trip_ms_median = median(round_trip);
   res.eval.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  res.eval.robot = o.robot;
   return res;
 }
 

@@ -77,12 +77,14 @@ void JerkMeter::add(const float* a) {
 DdsEpisode DdsRobot::run_realtime_episode(SimEnv& env, const Suite& suite, int t, int e,
                                           uint64_t seed) {
   Impl& I = *impl_;
+  if (I.opts.robot != "single")
+    throw std::runtime_error("sim: real-time execution (--rate) drives the single arm only");
   const RealtimeOptions& ro = I.opts.realtime;
   sdk::ActionScheduler sched(scheduler_options(ro));
   sdk::ActionLimits limits(limits_options());
   DdsEpisode out;
   out.action_digest = 0xcbf29ce484222325ULL;
-  const uint32_t task_id = I.send_task(suite.tasks[t], eval_chunk_seed(seed, t, e));
+  const uint32_t task_id = I.send_task(suite.tasks[t].instruction, eval_chunk_seed(seed, t, e));
   env.reset(initial_state(suite, t, e));
   Observation ob;
   JerkMeter jerk;

@@ -22,7 +22,8 @@ if(TARGET smodp_dds AND TARGET smodp)
     add_dependencies(smodp_dds_realtime_test smodp)
     smodp_add_test(smodp_dds_eval_test TIER integration SERIAL eval_test.cc dds_harness.cc
                    LIBS smodp_sim_dds smodp_sim smodp_dds smodp_sdk smodp_models_io)
-    target_compile_definitions(smodp_dds_eval_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>")
+    target_compile_definitions(smodp_dds_eval_test PRIVATE SMODP_CLI="$<TARGET_FILE:smodp>"
+                                                           SMODP_SOURCE_DIR="${SMODP_SOURCE_DIR}")
     target_include_directories(smodp_dds_eval_test PRIVATE ${SMODP_SOURCE_DIR}/targets/sim/src)
     add_dependencies(smodp_dds_eval_test smodp)
   endif()

@@ -12,7 +12,9 @@
 
 #include "dds_harness.h"
 #include "sim_random.h"
+#include "smodp/models/config_json.h"
 #include "smodp/sdk/policy_runner.h"
+#include "smodp/sim/bimanual_env.h"
 #include "smodp/sim/dds_robot.h"
 
 namespace smodp::test {
@@ -123,6 +125,129 @@ TEST(EvalViaDds, SameEpisodesAsTheInProcessEval) {
   EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
 }
 
+// The bimanual closed loop of `smodp eval --robot bimanual` for one episode, in process.
+sim::DdsEpisode replay_bimanual(sdk::PolicyRunner& runner, const sim::BimanualSuite& suite, int t,
+                                int e, uint64_t seed) {
+  const auto& cfg = runner.config();
+  sim::BimanualEnv env(suite.tasks[t], cfg.image_size);
+  const int task_index = runner.find_task(suite.tasks[t].name);
+  EXPECT_GE(task_index, 0);
+  env.reset(sim::bimanual_initial_state(suite, t, e));
+  sim::BimanualObservation ob;
+  std::vector<float> chunk(static_cast<size_t>(cfg.horizon) * sim::kBimanualDim);
+  sim::DdsEpisode out;
+  out.action_digest = 0xcbf29ce484222325ULL;
+  int in_chunk = cfg.n_exec;
+  while (!env.done()) {
+    if (in_chunk >= cfg.n_exec) {
+      env.observe(&ob);
+      const uint8_t* imgs[4] = {ob.images[0].data(), ob.images[1].data(), ob.images[2].data(),
+                                ob.images[3].data()};
+      runtime::Observation obs;
+      obs.images = imgs;
+      obs.image_count = 4;
+      obs.image_width = obs.image_height = cfg.image_size;
+      obs.proprio = ob.qpos;
+      obs.proprio_dim = sim::kBimanualDim;
+      runtime::ActResult res;
+      const uint64_t s = sim::bimanual_eval_chunk_seed(seed, t, e) + out.chunks;
+      EXPECT_TRUE(runner.act(obs, runtime::Goal::task(task_index), s, &res).ok());
+      std::copy(res.actions, res.actions + chunk.size(), chunk.begin());
+      in_chunk = 0;
+      out.chunks++;
+    }
+    const float* a = chunk.data() + static_cast<size_t>(in_chunk) * sim::kBimanualDim;
+    out.action_digest = sim::digest_action(out.action_digest, a, sim::kBimanualDim);
+    env.step(a);
+    ++in_chunk;
+  }
+  out.success = env.success();
+  out.steps = env.steps();
+  return out;
+}
+
+// The bimanual robot through the node as shipped for it (sdk/config/node_bimanual.json: its
+// four camera topics and 14 joints): the same episodes as `smodp eval --robot bimanual`, every
+// executed joint target bit for bit.
+TEST(EvalViaDds, BimanualSameEpisodesAsTheInProcessEval) {
+  use_loopback_config();
+  const std::string dir = temp_dir("eval_bimanual");
+  auto cfg = models::load_config("tiny");
+  cfg.n_views = 4;
+  cfg.action_dim = cfg.proprio_dim = sim::kBimanualDim;
+  {
+    std::ofstream f(dir + "/bimanual_tiny.json");
+    f << models::config_to_json(cfg);
+  }
+  const sim::BimanualSuite suite = sim::make_bimanual_suite();
+  std::vector<TaskEntry> tasks;
+  for (const auto& t : suite.tasks) tasks.push_back({t.name, t.instruction});
+  const std::string model = make_tiny_model(dir, tasks, dir + "/bimanual_tiny.json");
+  const int domain = 83;
+  NodeProcess node(model, std::string(SMODP_SOURCE_DIR) + "/sdk/config/node_bimanual.json", domain,
+                   dir + "/node.log");
+  run_cli("eval --robot bimanual --model " + model +
+          " --episodes 1 --tasks 0 2 --seed 5 --workers 2 --quiet --json " + dir + "/in.json");
+  const nlohmann::json in = nlohmann::json::parse(std::ifstream(dir + "/in.json"));
+  sim::EvalOptions o;
+  o.robot = "bimanual";
+  o.suite = "bimanual";
+  o.model = model;
+  o.episodes = 1;
+  o.tasks = {0, 2};
+  o.seed = 5;
+  o.progress = false;
+  sim::DdsEvalOptions d;
+  d.robot.domain = domain;
+  const sim::DdsEvalResult via = sim::evaluate_via_dds(o, d);
+
+  ASSERT_EQ(via.eval.tasks.size(), in["tasks"].size());
+  EXPECT_EQ(via.eval.successes, in["successes"].get<int>());
+  EXPECT_EQ(via.eval.chunks, in["chunks"].get<int64_t>());
+  EXPECT_EQ(via.seed_mismatches, 0);
+  const nlohmann::json out = nlohmann::json::parse(via.to_json());
+  EXPECT_EQ(out["robot"], "bimanual");
+  EXPECT_FALSE(out.contains("mean_sq_jerk"));  // the single arm's hand measure
+  std::unique_ptr<sdk::PolicyRunner> runner;
+  ASSERT_TRUE(sdk::PolicyRunner::load(model, sdk::RunnerOptions{}, &runner).ok());
+  ASSERT_EQ(via.episodes.size(), 2u);
+  for (size_t i = 0; i < via.episodes.size(); ++i) {
+    const auto& v = via.episodes[i];
+    const auto r =
+        replay_bimanual(*runner, suite, via.episode_task[i], via.episode_index[i], o.seed);
+    EXPECT_EQ(v.action_digest, r.action_digest) << "episode " << i;
+    EXPECT_EQ(v.steps, r.steps);
+    EXPECT_EQ(v.chunks, r.chunks);
+    EXPECT_EQ(v.success, r.success);
+  }
+  EXPECT_EQ(node.stop(SIGTERM), 0) << node.log();
+}
+
+// A single-arm model served to the bimanual robot: refused before any episode, with what the
+// robot expects.
+TEST(EvalViaDds, BimanualRefusesASingleArmModel) {
+  const std::string dir = temp_dir("eval_bimanual_wrong");
+  const sim::Suite suite = sim::make_suite("multi");
+  const std::string model = make_suite_model(dir, suite);
+  sim::EvalOptions o;
+  o.robot = "bimanual";
+  o.suite = "bimanual";
+  o.model = model;
+  o.episodes = 1;
+  sim::DdsEvalOptions d;
+  d.robot.domain = 84;
+  d.robot.node_timeout = 0.5;
+  try {
+    sim::evaluate_via_dds(o, d);
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(
+        std::string(e.what()).find("not a policy for the bimanual robot: action_dim must be 14"),
+        std::string::npos)
+        << e.what();
+  }
+}
+
 // What `smodp sim serve --rate` reported: its summary line and the round-trip row.
 struct ServeReport {
   long long observations = -1, chunks = -1, missing = -1;
@@ -133,8 +258,10 @@ ServeReport parse_serve_report(const std::string& report) {
   ServeReport r;
   const size_t at = report.find("streamed ");
   if (at != std::string::npos)
-    std::sscanf(report.c_str() + at, "streamed %lld observations at %*f Hz for %*f s: %lld chunks, "
-                "%lld missing", &r.observations, &r.chunks, &r.missing);
+    std::sscanf(report.c_str() + at,
+                "streamed %lld observations at %*f Hz for %*f s: %lld chunks, "
+                "%lld missing",
+                &r.observations, &r.chunks, &r.missing);
   const char* row = "round trip (stamp -> chunk here)";
   const size_t rt = report.find(row);
   if (rt != std::string::npos)

@@ -17,6 +17,9 @@
 
 namespace smodp::sim {
 
+class BimanualEnv;
+struct BimanualSuite;
+
 // A real-time controller instead of lockstep: the robot steps at rate_hz whether or not a
 // chunk has arrived, and sdk::ActionScheduler decides when to ask for the next chunk and which
 // action each tick executes; sdk::ActionLimits bounds every action to [-1, 1] after it.
@@ -34,6 +37,10 @@ struct RealtimeOptions {
 
 struct DdsRobotOptions {
   int domain = 0;
+  // "single" publishes agentview_topic and eye_in_hand_topic and 9 joint states; "bimanual"
+  // publishes rt/robot/<camera>/image_raw for cam_high, cam_low, cam_left_wrist and
+  // cam_right_wrist and the 14 joints of sdk/config/node_bimanual.json (lockstep only).
+  std::string robot = "single";
   std::string agentview_topic = "rt/robot/agentview/image_raw";
   std::string eye_in_hand_topic = "rt/robot/eye_in_hand/image_raw";
   std::string joint_states_topic = "rt/robot/joint_states";
@@ -89,6 +96,10 @@ class DdsRobot {
   // With options.realtime.rate_hz > 0 the episode runs in real time (run_realtime_episode).
   DdsEpisode run_episode(SimEnv& env, const Suite& suite, int t, int e, uint64_t seed);
   DdsEpisode run_realtime_episode(SimEnv& env, const Suite& suite, int t, int e, uint64_t seed);
+  // The same for the bimanual robot (options.robot "bimanual"), lockstep. Chunk k is expected
+  // with the seed `smodp eval --robot bimanual` uses: bimanual_eval_chunk_seed(seed, t, e) + k.
+  DdsEpisode run_bimanual_episode(BimanualEnv& env, const BimanualSuite& suite, int t, int e,
+                                  uint64_t seed);
 
   // Streams like a real robot for `seconds`: an observation every 1/rate_hz s, each step
   // executing the next action of the newest chunk (the episode restarts when it ends).
@@ -109,6 +120,7 @@ class DdsRobot {
 
 // The chunk seed base of episode (t, e), exactly as `smodp eval` computes it.
 uint64_t eval_chunk_seed(uint64_t seed, int task, int episode);
+uint64_t bimanual_eval_chunk_seed(uint64_t seed, int task, int episode);
 // Digest step shared by run_episode and in-process replays: folds one action into `h`.
 uint64_t digest_action(uint64_t h, const float* action, int n);
 
