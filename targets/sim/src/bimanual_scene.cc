@@ -79,32 +79,37 @@ std::string arm(int which) {
   const std::string p = which == kLeftArm ? "left" : "right";
   const double bx = which == kLeftArm ? -g::kBaseX : g::kBaseX;
   const char* quat = which == kLeftArm ? "1 0 0 0" : "0 0 0 1";
+  // The links collide with the table, the items, the grippers and the other arm's links, not
+  // with the links of their own arm (those only meet at joint limits).
+  const std::string cls = which == kLeftArm ? "link" : "link_right";
   std::string s;
   s += "    <body name=\"" + p + "_base\" pos=\"" + f("%.3f 0 0", bx) + "\" quat=\"" + quat +
-       "\" childclass=\"link\">\n";
-  s += "      <geom type=\"cylinder\" size=\"0.05 0.03\" pos=\"0 0 0.03\" class=\"link\"/>\n";
+       "\" childclass=\"" + cls + "\">\n";
+  s +=
+      "      <geom type=\"cylinder\" size=\"0.05 0.03\" pos=\"0 0 0.03\" class=\"" + cls + "\"/>\n";
   s += "      <body name=\"" + p + "_waist_link\" pos=\"0 0 0.06\">\n";
   s += "        " + hinge(p + "_waist", "0 0 1", -2.8, 2.8) + "\n";
-  s += "        <geom type=\"cylinder\" size=\"0.035 0.02\" pos=\"0 0 0.02\" class=\"link\"/>\n";
+  s += "        <geom type=\"cylinder\" size=\"0.035 0.02\" pos=\"0 0 0.02\" class=\"" + cls +
+       "\"/>\n";
   s += "        <body name=\"" + p + "_upper_arm\" pos=\"" + f("0 0 %.3f", g::kShoulderZ - 0.06) +
        "\">\n";
   s += "          " + hinge(p + "_shoulder", "0 1 0", -1.9, 1.9) + "\n";
   s += "          <geom type=\"capsule\" fromto=\"" + f("0 0 0 0 0 %.3f", g::kUpperArm) +
-       "\" size=\"0.022\" class=\"link\"/>\n";
+       "\" size=\"0.022\" class=\"" + cls + "\"/>\n";
   s += "          <body name=\"" + p + "_forearm\" pos=\"" + f("0 0 %.3f", g::kUpperArm) + "\">\n";
   s += "            " + hinge(p + "_elbow", "0 1 0", -1.2, 2.9) + "\n";
   s += "            <geom type=\"capsule\" fromto=\"" + f("0 0 0 %.3f 0 0", g::kForearm / 2) +
-       "\" size=\"0.02\" class=\"link\"/>\n";
+       "\" size=\"0.02\" class=\"" + cls + "\"/>\n";
   s += "            <body name=\"" + p + "_forearm_roll_link\" pos=\"" +
        f("%.3f 0 0", g::kForearm / 2) + "\">\n";
   s += "              " + hinge(p + "_forearm_roll", "1 0 0", -kRollRange, kRollRange) + "\n";
   s += "              <geom type=\"capsule\" fromto=\"" + f("0 0 0 %.3f 0 0", g::kForearm / 2) +
-       "\" size=\"0.018\" class=\"link\"/>\n";
+       "\" size=\"0.018\" class=\"" + cls + "\"/>\n";
   s += "              <body name=\"" + p + "_wrist\" pos=\"" + f("%.3f 0 0", g::kForearm / 2) +
        "\">\n";
   s += "                " + hinge(p + "_wrist_pitch", "0 1 0", -2.2, 2.2) + "\n";
   s += "                <geom type=\"capsule\" fromto=\"" + f("0 0 0 %.3f 0 0", g::kWrist) +
-       "\" size=\"0.016\" class=\"link\"/>\n";
+       "\" size=\"0.016\" class=\"" + cls + "\"/>\n";
   s += "                <body name=\"" + p + "_gripper\" pos=\"" + f("%.3f 0 0", g::kWrist) +
        "\">\n";
   s += "                  " + hinge(p + "_wrist_roll", "1 0 0", -kRollRange, kRollRange) + "\n";
@@ -165,13 +170,14 @@ std::string bimanual_scene_xml(const BimanualTask& task, int image_size) {
   // a held object from creeping out of the fingers, as in the single-arm scene.
   x += "  <option timestep=\"0.002\" cone=\"elliptic\" impratio=\"10\" noslip_iterations=\"3\"/>\n";
   x += mjcf::visual(image_size);
-  // Arm links are drawn but do not collide (the expert keeps them clear of everything); palms
-  // and fingers collide with the items, the table and each other.
+  // Every geom collides; the links of one arm not with each other (contype/conaffinity bits:
+  // 1 everything else, 2 the left arm's links, 4 the right arm's).
   x += "  <default>\n    <geom condim=\"4\" solref=\"0.005 1\" friction=\"1 0.01 0.001\"/>\n"
        "    <position kp=\"600\"/>\n"
        "    <default class=\"link\">\n      <joint damping=\"30\" armature=\"0.05\"/>\n"
-       "      <geom contype=\"0\" conaffinity=\"0\" mass=\"0.15\" rgba=\"0.3 0.3 0.33 1\"/>\n"
-       "    </default>\n"
+       "      <geom contype=\"2\" conaffinity=\"5\" mass=\"0.15\" rgba=\"0.3 0.3 0.33 1\"/>\n"
+       "      <default class=\"link_right\">\n        <geom contype=\"4\" conaffinity=\"3\"/>\n"
+       "      </default>\n    </default>\n"
        "    <default class=\"hand\">\n      <geom mass=\"0.05\" rgba=\"0.18 0.18 0.2 1\"/>\n"
        "    </default>\n  </default>\n";
   x += "  <worldbody>\n";

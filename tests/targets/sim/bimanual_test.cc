@@ -5,6 +5,9 @@
 
 #include <cmath>
 #include <set>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "smodp/sim/bimanual_env.h"
 #include "smodp/sim/bimanual_expert.h"
@@ -44,6 +47,48 @@ TEST(BimanualScene, HasFourCamerasAndFourteenPositionActuators) {
     EXPECT_STREQ(mj_id2name(m, mjOBJ_ACTUATOR, 13), "right_gripper");
     mj_deleteModel(m);
   }
+}
+
+// Contacts between geoms of kind a and b (0 other, 1 left arm link, 2 right arm link, 3 the
+// table) at the joint angles `q` (name, angle), the rest at zero.
+int contacts(const mjModel* m, const std::vector<std::pair<std::string, double>>& q, int a, int b) {
+  mjData* d = mj_makeData(m);
+  for (const auto& [name, angle] : q)
+    d->qpos[m->jnt_qposadr[mj_name2id(m, mjOBJ_JOINT, name.c_str())]] = angle;
+  mj_forward(m, d);
+  const int table = mj_name2id(m, mjOBJ_GEOM, "table_top");
+  auto kind = [&](int g) {
+    if (g == table) return 3;
+    return m->geom_contype[g] == 2 ? 1 : m->geom_contype[g] == 4 ? 2 : 0;
+  };
+  int n = 0;
+  for (int i = 0; i < d->ncon; ++i) {
+    const int k1 = kind(d->contact[i].geom1), k2 = kind(d->contact[i].geom2);
+    n += (k1 == a && k2 == b) || (k1 == b && k2 == a);
+  }
+  mj_deleteData(d);
+  return n;
+}
+
+// The arms' links are solid: a forearm pressed down meets the table, and forearms reaching
+// across the table meet each other, while an arm's own links never touch each other.
+TEST(BimanualScene, ArmLinksCollideWithTheTableAndTheOtherArm) {
+  const auto suite = make_bimanual_suite();
+  mjModel* m = load(bimanual_scene_xml(suite.tasks[2], 0));
+  ASSERT_NE(m, nullptr);
+  // Shoulder tilted far forward: the forearm points down into the table.
+  EXPECT_GT(contacts(m, {{"left_shoulder", 1.9}}, 1, 3), 0);
+  EXPECT_EQ(contacts(m, {}, 1, 3), 0);  // resting upright
+  // Both upper arms tilted forward, forearms level: they overlap above the table's centre.
+  const std::vector<std::pair<std::string, double>> reach = {
+      {"left_shoulder", 0.9}, {"left_elbow", -0.9}, {"right_shoulder", 0.9}, {"right_elbow", -0.9}};
+  EXPECT_GT(contacts(m, reach, 1, 2), 0);
+  EXPECT_EQ(contacts(m, {}, 1, 2), 0);
+  for (int g1 = 0; g1 < m->ngeom; ++g1)
+    for (int g2 = 0; g2 < m->ngeom; ++g2)
+      if (m->geom_contype[g1] == m->geom_contype[g2] && (m->geom_contype[g1] & 6))
+        EXPECT_EQ(m->geom_contype[g1] & m->geom_conaffinity[g2], 0) << g1 << " " << g2;
+  mj_deleteModel(m);
 }
 
 TEST(BimanualScene, RendersFourDifferentViews) {
