@@ -192,10 +192,11 @@ std::string bimanual_scene_xml(const BimanualTask& task, int image_size) {
        "\" contype=\"0\" conaffinity=\"0\" rgba=\"0.55 0.45 0.35 1\"/>\n";
   x += "    <geom name=\"table_top\" type=\"plane\" pos=\"0 0 0\" size=\"" +
        f("%.3f %.3f 0.01", g::kTableHalfX, g::kTableHalfY) + "\" group=\"3\" rgba=\"0 0 0 0\"/>\n";
-  const double high[3] = {0, -0.22, 0.85}, high_at[3] = {0, 0.02, 0.0};
+  // Framed on the items' regions (|x| < 0.3 m): a cube is about 4 px wide at 64 px.
+  const double high[3] = {0, -0.20, 0.80}, high_at[3] = {0, 0.0, 0.0};
   const double low[3] = {0, -0.62, 0.24}, low_at[3] = {0, 0.0, 0.08};
-  x += world_camera("cam_high", high, high_at, 62);
-  x += world_camera("cam_low", low, low_at, 72);
+  x += world_camera("cam_high", high, high_at, 44);
+  x += world_camera("cam_low", low, low_at, 56);
   x += arm(kLeftArm);
   x += arm(kRightArm);
   for (size_t i = 0; i < task.items.size(); ++i) x += item_body(static_cast<int>(i), task.items[i]);
