@@ -281,8 +281,18 @@ TEST_F(Faults, SimCollectOnAFullDiskFailsClearlyAndLeavesNoPartialFile) {
   const std::string log = slurp(c.log);
   EXPECT_NE(log.find("sim collect: "), std::string::npos) << log;
   EXPECT_NE(log.find("a worker failed"), std::string::npos) << log;
-  for (const auto& e : fs::directory_iterator(f.dir + "/data"))
-    ADD_FAILURE() << "left behind: " << e.path();
+  // The disk holds less than one task's file, so nothing may be committed.
+  for (const auto& e : fs::directory_iterator(f.dir + "/data")) {
+    std::string loads = "loads";
+    try {
+      trainer::read_demo_file(e.path().string(), trainer::DataOptions{}, nullptr);
+    } catch (const std::exception& x) {
+      loads = x.what();
+    }
+    ADD_FAILURE() << "left behind: " << e.path() << " (" << fs::file_size(e.path()) << " bytes; "
+                  << loads << ")\n"
+                  << log;
+  }
 }
 
 // The disk fills after one task's file: that file is complete (HDF5 flushes a compressed
