@@ -10,8 +10,11 @@ a random diffusion step and noise per sample, as in training) it reports per lay
   - the chunk row's router logits: the spread across samples against the gap between experts
     (a router whose chunk logits barely move routes every chunk alike);
   - the router input's norm: h_skill (the chunk row) against the context tokens;
-  - the gradient each loss term sends to the router (norm), and to the chunk row h_skill;
-and, for the skill predictor, the share of samples whose z_hat is nearest to its own label.
+  - the gradient each loss term sends to the router (norm), to the chunk row h_skill and to
+    the observation encoder the denoiser and the skill predictor share;
+and, for the skill predictor, the share of samples whose z_hat is nearest to its own label,
+and where InterCL's positive weight goes: the share on samples of the anchor's own label
+(d_ii = 0, so the rest falls on other labels the text encoder places near it).
 
     python3 trainer/torch/routing_diagnosis.py --model ckpt.safetensors --data DIR \
         --annotations DIR/annotations.json --samples 1024 --out diag.json
@@ -64,9 +67,18 @@ def load_batch(ds, ids):
     return {k: torch.from_numpy(np.stack([it[k] for it in items])) for k in items[0]}
 
 
+def grad_norm(gs):
+    gs = [x for x in gs if x is not None]
+    return float(torch.sqrt(sum((x ** 2).sum() for x in gs))) if gs else 0.0
+
+
 def term_grads(model, cfg, out, eps, skill, h_skill):
-    """Norm of each loss term's gradient on the routers' parameters and on h_skill."""
+    """Norm of each loss term's gradient on the routers' parameters, on h_skill and on the
+    observation encoder (vision and context tokens), which the denoiser and the skill
+    predictor share."""
     router_params = [p for layer in model.layers for p in layer.router.parameters()]
+    trunk_params = list(model.vision.parameters()) + list(model.ctx.parameters())
+    nr = len(router_params)
     w = losses.contrast_weights(skill, cfg.keep_ratio)
     terms = {
         "diff": ((out["eps_hat"] - eps) ** 2).mean(),
@@ -77,14 +89,29 @@ def term_grads(model, cfg, out, eps, skill, h_skill):
     }
     res = {}
     for name, v in terms.items():
-        g = torch.autograd.grad(v, router_params + [h_skill], retain_graph=True,
-                                allow_unused=True)
-        gr = [x for x in g[:-1] if x is not None]
+        g = torch.autograd.grad(v, router_params + [h_skill] + trunk_params,
+                                retain_graph=True, allow_unused=True)
         res[name] = {"value": float(v),
-                     "router_grad_norm": float(torch.sqrt(sum((x ** 2).sum() for x in gr)))
-                     if gr else 0.0,
-                     "h_skill_grad_norm": float(g[-1].norm()) if g[-1] is not None else 0.0}
+                     "router_grad_norm": grad_norm(g[:nr]),
+                     "h_skill_grad_norm": float(g[nr].norm()) if g[nr] is not None else 0.0,
+                     "encoder_grad_norm": grad_norm(g[nr + 1:])}
     return res
+
+
+def own_label_share(w, y, verbs):
+    """Of InterCL's positive weight w [B, B]: the share on samples of the anchor's own label
+    (y: label index per sample), the share on other labels of the same verb (verbs: verb per
+    label index), and the share of anchors with none of their label among their positives.
+    With d_ii = 0 the rest goes to other labels the text encoder places near the anchor's."""
+    w = w.numpy()
+    same = y[:, None] == y[None, :]
+    v = np.asarray([verbs[i] for i in y])
+    same_verb = (v[:, None] == v[None, :]) & ~same
+    s = w.sum(1)
+    rows = s > 0
+    own = (w * same).sum(1)[rows] / s[rows]
+    verb = (w * same_verb).sum(1)[rows] / s[rows]
+    return float(own.mean()), float(verb.mean()), float((own == 0).mean())
 
 
 def main(argv=None):
@@ -121,7 +148,8 @@ def main(argv=None):
     acc = {"f_ctx": np.zeros((cfg.n_layers, E)), "f_chunk": np.zeros((cfg.n_layers, E)),
            "p_ctx": np.zeros((cfg.n_layers, E)), "p_chunk": np.zeros((cfg.n_layers, E)),
            "logit_chunk": [[] for _ in range(cfg.n_layers)],
-           "norm_ctx": np.zeros(cfg.n_layers), "norm_h_skill": 0.0, "n": 0}
+           "norm_ctx": np.zeros(cfg.n_layers), "norm_h_skill": 0.0, "n": 0,
+           "own_label": [], "same_verb": [], "no_own_label": []}
     z_correct = 0
     table = torch.from_numpy(index.skills).float()
     grads = []
@@ -157,6 +185,13 @@ def main(argv=None):
         for l, kept in enumerate(out["kept"]):
             kc = kept[:, Tc].numpy()  # the chunk row (broadcast to every action token)
             sets[l].extend(tuple(np.flatnonzero(r)) for r in kc)
+        if B == args.batch:
+            own, verb, none = own_label_share(
+                losses.contrast_weights(b["skill"].float(), cfg.keep_ratio), truth,
+                [verb_of(x) for x in index.labels])
+            acc["own_label"].append(own)
+            acc["same_verb"].append(verb)
+            acc["no_own_label"].append(none)
         if len(grads) < 8 and B == args.batch:
             grads.append(term_grads(model, cfg, out, eps, b["skill"].float(), h_skill))
     n = acc["n"]
@@ -164,7 +199,14 @@ def main(argv=None):
     report = {"model": args.model, "samples": n, "skills": len(index.labels),
               "skill_predictor_accuracy": z_correct / n,
               "chance": 1.0 / len(index.labels),
-              "h_skill_norm": acc["norm_h_skill"] / n, "layers": []}
+              "h_skill_norm": acc["norm_h_skill"] / n,
+              "inter_cl_positive_weight_on_own_label":
+                  float(np.mean(acc["own_label"])) if acc["own_label"] else None,
+              "inter_cl_positive_weight_on_other_labels_of_the_verb":
+                  float(np.mean(acc["same_verb"])) if acc["same_verb"] else None,
+              "inter_cl_anchors_without_own_label_positive":
+                  float(np.mean(acc["no_own_label"])) if acc["no_own_label"] else None,
+              "layers": []}
     for l in range(cfg.n_layers):
         s = [",".join(map(str, x)) for x in sets[l]]
         uniq, counts = np.unique(s, return_counts=True)
