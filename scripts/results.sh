@@ -20,7 +20,9 @@
 #              STRETCH (seconds per training call; 0 = train to the end), SEED (0),
 #              THREADS (2), N_EXEC (actions executed per chunk; default the model's),
 #              SKIP_OOD (1 = multi comparisons only), VARIANTS (the multi variants to run, in
-#              order; default "smodp noise dense no_inter no_intra no_cl"; transfer needs smodp).
+#              order; default "smodp noise dense no_inter no_intra no_cl"; also inter_small,
+#              InterCL's weight at 0.01, and inter_small_lb, the same with the chunk rows
+#              balanced on their own; transfer needs smodp).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMODP=${1:-build/release/apps/smodp/smodp}
@@ -171,6 +173,11 @@ derive dense 'routing="dense"'
 derive no_inter 'lambda_inter=0'
 derive no_intra 'lambda_intra=0'
 derive no_cl 'lambda_inter=0' 'lambda_intra=0'
+# InterCL at a tenth of its weight: its gradient on the shared encoder then sits below the
+# diffusion loss's instead of several times above it (docs/results.md).
+derive inter_small 'lambda_inter=0.01'
+# The same with the chunk rows balanced on their own (docs/model.md §10), against collapse.
+derive inter_small_lb 'lambda_inter=0.01' 'load_balance="context_and_chunks"' 'lambda_lb=0.1'
 for v in $VARIANTS; do
   [ -f "$OUT/$v.json" ] || { echo "results: unknown variant '$v' in VARIANTS"; exit 2; }
   if train "$v" "$OUT/$v.json" "$DATA" "$STEPS"; then
