@@ -72,14 +72,13 @@ def grad_norm(gs):
     return float(torch.sqrt(sum((x ** 2).sum() for x in gs))) if gs else 0.0
 
 
-def term_grads(model, cfg, out, eps, skill, h_skill):
+def term_grads(model, cfg, out, eps, skill, w, h_skill):
     """Norm of each loss term's gradient on the routers' parameters, on h_skill and on the
     observation encoder (vision and context tokens), which the denoiser and the skill
-    predictor share."""
+    predictor share. w: the batch's contrastive weights."""
     router_params = [p for layer in model.layers for p in layer.router.parameters()]
     trunk_params = list(model.vision.parameters()) + list(model.ctx.parameters())
     nr = len(router_params)
-    w = losses.contrast_weights(skill, cfg.keep_ratio)
     terms = {
         "diff": ((out["eps_hat"] - eps) ** 2).mean(),
         "lb": cfg.lambda_lb * losses.load_balance(cfg, out["probs"], out["kept"]),
@@ -96,6 +95,10 @@ def term_grads(model, cfg, out, eps, skill, h_skill):
                      "h_skill_grad_norm": float(g[nr].norm()) if g[nr] is not None else 0.0,
                      "encoder_grad_norm": grad_norm(g[nr + 1:])}
     return res
+
+
+def mean_or_none(xs):
+    return float(np.mean(xs)) if xs else None
 
 
 def own_label_share(w, y, verbs):
@@ -139,6 +142,7 @@ def main(argv=None):
     rng = np.random.default_rng(args.seed)
     ids = rng.choice(len(index), size=min(args.samples, len(index)), replace=False)
     labels = [index.labels[index.step_skill[i]] for i in ids]
+    label_verbs = [verb_of(x) for x in index.labels]
     stats = {k: np.asarray(getattr(model.norm, k).detach()) for k in
              ("action_min", "action_max")}
     ab = torch.from_numpy(diffusion.alphas_cumprod(cfg)).float()
@@ -186,26 +190,23 @@ def main(argv=None):
             kc = kept[:, Tc].numpy()  # the chunk row (broadcast to every action token)
             sets[l].extend(tuple(np.flatnonzero(r)) for r in kc)
         if B == args.batch:
-            own, verb, none = own_label_share(
-                losses.contrast_weights(b["skill"].float(), cfg.keep_ratio), truth,
-                [verb_of(x) for x in index.labels])
+            w = losses.contrast_weights(b["skill"].float(), cfg.keep_ratio)
+            own, verb, none = own_label_share(w, truth, label_verbs)
             acc["own_label"].append(own)
             acc["same_verb"].append(verb)
             acc["no_own_label"].append(none)
-        if len(grads) < 8 and B == args.batch:
-            grads.append(term_grads(model, cfg, out, eps, b["skill"].float(), h_skill))
+            if len(grads) < 8:
+                grads.append(term_grads(model, cfg, out, eps, b["skill"].float(), w, h_skill))
     n = acc["n"]
     verbs = [verb_of(s) for s in labels]
     report = {"model": args.model, "samples": n, "skills": len(index.labels),
               "skill_predictor_accuracy": z_correct / n,
               "chance": 1.0 / len(index.labels),
               "h_skill_norm": acc["norm_h_skill"] / n,
-              "inter_cl_positive_weight_on_own_label":
-                  float(np.mean(acc["own_label"])) if acc["own_label"] else None,
+              "inter_cl_positive_weight_on_own_label": mean_or_none(acc["own_label"]),
               "inter_cl_positive_weight_on_other_labels_of_the_verb":
-                  float(np.mean(acc["same_verb"])) if acc["same_verb"] else None,
-              "inter_cl_anchors_without_own_label_positive":
-                  float(np.mean(acc["no_own_label"])) if acc["no_own_label"] else None,
+                  mean_or_none(acc["same_verb"]),
+              "inter_cl_anchors_without_own_label_positive": mean_or_none(acc["no_own_label"]),
               "layers": []}
     for l in range(cfg.n_layers):
         s = [",".join(map(str, x)) for x in sets[l]]
