@@ -20,9 +20,15 @@
 #              STRETCH (seconds per training call; 0 = train to the end), SEED (0),
 #              THREADS (2), N_EXEC (actions executed per chunk; default the model's),
 #              SKIP_OOD (1 = multi comparisons only), VARIANTS (the multi variants to run, in
-#              order; default "smodp noise dense no_inter no_intra no_cl"; also inter_small,
-#              InterCL's weight at 0.01, and inter_small_lb, the same with the chunk rows
-#              balanced on their own; transfer needs smodp).
+#              order; default "smodp noise dense no_inter no_intra no_cl", "" for none;
+#              also inter_small, InterCL's weight at 0.01, and inter_small_lb, the same with
+#              the chunk rows balanced on their own; transfer needs smodp, or BASE),
+#              BASE (a float checkpoint of a multi model to transfer from instead of the smodp
+#              run, e.g. the shipped model exported with `smodp convert MODEL.smodp -o
+#              BASE.safetensors`; its skill table is BASE's stem + .skills.json, or skills.json
+#              beside it), BASE_CONFIG (the config the ood runs train with; default the smodp
+#              variant's). The ood rows: zero-shot (BASE with the ood task table, no training),
+#              then frozen experts, full fine-tuning and from scratch at 1, 5, 10 demos per task.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMODP=${1:-build/release/apps/smodp/smodp}
@@ -39,14 +45,16 @@ SEED=${SEED:-0}
 THREADS=${THREADS:-2}
 N_EXEC=${N_EXEC:-}
 SKIP_OOD=${SKIP_OOD:-0}
-VARIANTS=${VARIANTS:-smodp noise dense no_inter no_intra no_cl}
+VARIANTS=${VARIANTS-smodp noise dense no_inter no_intra no_cl}
+BASE=${BASE:-}
+BASE_CONFIG=${BASE_CONFIG:-}
 mkdir -p "$OUT"
 [ -x "$SMODP" ] || { echo "results: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 
 log() { printf '\n== %s\n' "$*"; }
 unfinished=0
 
-if [ ! -f "$DATA/annotations.json" ]; then
+if [ -n "$VARIANTS" ] && [ ! -f "$DATA/annotations.json" ]; then
   log "collecting multi ($DEMOS demos per task)"
   "$SMODP" sim collect --suite multi --demos "$DEMOS" --image-size 64 --out "$DATA"
 fi
@@ -186,19 +194,45 @@ for v in $VARIANTS; do
   fi
 done
 
-if [ "$SKIP_OOD" != 1 ] && [ -f "$OUT/smodp/policy.smodp" ]; then
+# The base of the transfer runs: BASE, or the smodp run once it is trained.
+base_ckpt=$BASE base_skills=
+if [ -n "$BASE" ]; then
+  [ -f "$BASE" ] || { echo "results: BASE $BASE is not a file"; exit 2; }
+  base_skills=${BASE%.safetensors}.skills.json
+  [ -f "$base_skills" ] || base_skills=$(dirname "$BASE")/skills.json
+  [ -f "$base_skills" ] || { echo "results: no skill table beside BASE ($base_skills)"; exit 2; }
+elif [ -f "$OUT/smodp/policy.smodp" ]; then
+  base_ckpt=$OUT/smodp/model.safetensors base_skills=$OUT/smodp/skills.json
+fi
+ood_cfg=${BASE_CONFIG:-$OUT/smodp.json}
+
+# Zero-shot: the base model itself with the ood task table, no ood data.
+zero_shot() {
+  local run=$OUT/ood_zeroshot
+  mkdir -p "$run"
+  if [ ! -f "$run/policy.smodp" ]; then
+    local nx=()
+    [ -n "$N_EXEC" ] && nx=(--n-exec "$N_EXEC")
+    "$SMODP" convert "$base_ckpt" -o "$run/policy.smodp" --quantize experts "${nx[@]}" \
+      --tasks "$1/tasks.json" --skills "$base_skills" >/dev/null
+  fi
+  evaluate ood_zeroshot ood
+}
+
+if [ "$SKIP_OOD" != 1 ] && [ -n "$base_ckpt" ]; then
   for n in 1 5 10; do
     d=$OUT/data_ood_$n
     if [ ! -f "$d/annotations.json" ]; then
       log "collecting ood ($n demos per task)"
       "$SMODP" sim collect --suite ood --demos "$n" --image-size 64 --out "$d" --seed 17 --quiet
     fi
-    base=(--init-from "$OUT/smodp/model.safetensors")
-    train "ood${n}_frozen" "$OUT/smodp.json" "$d" "$OOD_STEPS" "${base[@]}" --freeze experts &&
+    [ "$n" = 10 ] && zero_shot "$d"
+    base=(--init-from "$base_ckpt")
+    train "ood${n}_frozen" "$ood_cfg" "$d" "$OOD_STEPS" "${base[@]}" --freeze experts &&
       evaluate "ood${n}_frozen" ood
-    train "ood${n}_finetune" "$OUT/smodp.json" "$d" "$OOD_STEPS" "${base[@]}" &&
+    train "ood${n}_finetune" "$ood_cfg" "$d" "$OOD_STEPS" "${base[@]}" &&
       evaluate "ood${n}_finetune" ood
-    train "ood${n}_scratch" "$OUT/smodp.json" "$d" "$OOD_STEPS" && evaluate "ood${n}_scratch" ood
+    train "ood${n}_scratch" "$ood_cfg" "$d" "$OOD_STEPS" && evaluate "ood${n}_scratch" ood
   done
 fi
 
@@ -216,11 +250,18 @@ def wilson(k, n, z=1.96):
     return max(0.0, c - h), min(1.0, c + h)
 
 rows = {}
-for log in sorted(glob.glob(os.path.join(out, "*.train.log"))):
-    name = os.path.basename(log)[: -len(".train.log")]
-    text = open(log, errors="replace").read()
+# Every run with a training log or an evaluation (the zero-shot row trains nothing).
+names = {os.path.basename(p)[: -len(".train.log")]
+         for p in glob.glob(os.path.join(out, "*.train.log"))}
+names |= {os.path.basename(os.path.dirname(p))
+          for p in glob.glob(os.path.join(out, "*", "eval_*.json"))}
+for name in sorted(names):
+    log = os.path.join(out, name + ".train.log")
+    text = open(log, errors="replace").read() if os.path.exists(log) else ""
     m = re.search(r"(\d+) trainable of (\d+) parameters", text)
     r = {"trainable": int(m.group(1)), "parameters": int(m.group(2))} if m else {}
+    if name == "ood_zeroshot":
+        r["trainable"] = 0
     for key, f in (("multi", "eval_multi.json"), ("multi fp32", "eval_multi_fp32.json"),
                    ("ood", "eval_ood.json")):
         p = os.path.join(out, name, f)
