@@ -66,14 +66,15 @@ fi
 
 for q in experts none; do
   model=$OUT/bimanual_$q.smodp
-  [ -f "$model" ] || "$SMODP" convert "$run/model.safetensors" -o "$model" --quantize "$q" \
+  # A stage is redone when what it reads is newer (a run trained further, say).
+  [ "$model" -nt "$run/model.safetensors" ] || "$SMODP" convert "$run/model.safetensors" -o "$model" --quantize "$q" \
     --n-exec "$N_EXEC" --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
 done
 
 evaluate() {
   local name=$1 model=$2
   shift 2
-  [ -f "$OUT/eval_$name.json" ] && return 0
+  [ "$OUT/eval_$name.json" -nt "$model" ] && return 0
   log "evaluating $name ($EPISODES episodes per task)"
   "$SMODP" eval --robot bimanual --model "$model" --episodes "$EPISODES" "$@" \
     --json "$OUT/eval_$name.json" --contact-sheet "$OUT/sheet_$name.png" --quiet
@@ -81,7 +82,7 @@ evaluate() {
 evaluate int8 "$OUT/bimanual_experts.smodp"
 evaluate fp32 "$OUT/bimanual_none.smodp" --fp32
 
-if [ ! -f "$OUT/profile/profile.json" ]; then
+if [ ! "$OUT/profile/profile.json" -nt "$OUT/bimanual_experts.smodp" ]; then
   log "profiling the routing on the demonstrations"
   "$SMODP" profile --model "$OUT/bimanual_experts.smodp" --data "$DATA" \
     --annotations "$DATA/annotations.json" --every 20 --out "$OUT/profile" >/dev/null
@@ -94,6 +95,7 @@ out = sys.argv[1]
 for name in ("int8", "fp32"):
     e = json.load(open(os.path.join(out, f"eval_{name}.json")))
     per = ", ".join(f"{t['successes']}/{t['episodes']}" for t in e["tasks"])
-    print(f"{name}: {100 * e['success_rate']:.1f} % ({e['successes']}/{e['episodes']}); per task {per}")
+    print(f"{name}: {100 * e['success_rate']:.1f} % ({e['successes']}/{e['episodes']}); "
+          f"per task {per}")
 print("bench:", open(os.path.join(out, "bench.json")).read().strip()[:400])
 EOF
