@@ -30,7 +30,7 @@ N_EXEC=${N_EXEC:-4}
 [ -x "$SMODP" ] || { echo "bimanual: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 mkdir -p "$OUT"
 run=$OUT/train
-log() { printf '\n== %s\n' "$*"; }
+source scripts/stretch_lib.sh
 
 if [ ! -f "$DATA/annotations.json" ]; then
   log "collecting $DEMOS demonstrations per bimanual task"
@@ -48,18 +48,13 @@ c.update(name="aloha_edge_lb", load_balance=load_balance, lambda_lb=float(lambda
 json.dump(c, open(dst, "w"), indent=2)
 EOF
 
-steps_done() {
-  [ -f "$run/losses.csv" ] || { echo 0; return; }
-  tail -n 1 "$run/losses.csv" | cut -d, -f1 | grep -E '^[0-9]+$' || echo 0
-}
-
-if [ "$(steps_done)" -lt "$STEPS" ]; then
-  log "training aloha_edge_lb ($(steps_done) of $STEPS steps done)"
+if [ "$(steps_done "$run")" -lt "$STEPS" ]; then
+  log "training aloha_edge_lb ($(steps_done "$run") of $STEPS steps done)"
   "$SMODP" train --config "$cfg" --data "$DATA" --annotations "$DATA/annotations.json" \
     --steps "$STEPS" --batch 32 --lr 3e-4 --seed "$SEED" --threads "$THREADS" \
     --save-every 500 --resume --time-limit "$STRETCH" --out "$run"
-  if [ "$(steps_done)" -lt "$STEPS" ]; then
-    echo "bimanual: stopped at step $(steps_done) of $STEPS; run the same command again"
+  if [ "$(steps_done "$run")" -lt "$STEPS" ]; then
+    echo "bimanual: stopped at step $(steps_done "$run") of $STEPS; run the same command again"
     exit 75
   fi
 fi
@@ -67,8 +62,9 @@ fi
 for q in experts none; do
   model=$OUT/bimanual_$q.smodp
   # A stage is redone when what it reads is newer (a run trained further, say).
-  [ "$model" -nt "$run/model.safetensors" ] || "$SMODP" convert "$run/model.safetensors" -o "$model" --quantize "$q" \
-    --n-exec "$N_EXEC" --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
+  [ "$model" -nt "$run/model.safetensors" ] ||
+    "$SMODP" convert "$run/model.safetensors" -o "$model" --quantize "$q" --n-exec "$N_EXEC" \
+      --tasks "$run/tasks.json" --skills "$run/skills.json" >/dev/null
 done
 
 evaluate() {

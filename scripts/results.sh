@@ -51,7 +51,7 @@ BASE_CONFIG=${BASE_CONFIG:-}
 mkdir -p "$OUT"
 [ -x "$SMODP" ] || { echo "results: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 
-log() { printf '\n== %s\n' "$*"; }
+source scripts/stretch_lib.sh
 unfinished=0
 
 if [ -n "$VARIANTS" ] && [ ! -f "$DATA/annotations.json" ]; then
@@ -116,13 +116,6 @@ for p in pairs:
     c[k] = json.loads(v)
 json.dump(c, open(dst, "w"), indent=2)
 EOF
-}
-
-# The last step losses.csv records (0 before the first).
-steps_done() {
-  local csv=$1/losses.csv
-  [ -f "$csv" ] || { echo 0; return; }
-  tail -n 1 "$csv" | cut -d, -f1 | grep -E '^[0-9]+$' || echo 0
 }
 
 # train NAME CONFIG_FILE DATA STEPS [extra train args...]: trains (or resumes: a resumed run
