@@ -103,9 +103,9 @@ if(TARGET smodp)
           DESTINATION lib/systemd/system COMPONENT tools)
   install(FILES sdk/config/systemd/smodp-node.default
           DESTINATION ${CMAKE_INSTALL_DATADIR}/smodp/config COMPONENT tools)
-  # The shipped policy, so that `smodp demo` and the node's quick start work from a package.
-  install(FILES targets/sim/policies/edge_multi.smodp targets/sim/policies/README.md
-          DESTINATION ${CMAKE_INSTALL_DATADIR}/smodp/policies COMPONENT tools)
+  # The shipped policies, so that `smodp demo` and the node's quick start work from a package.
+  install(DIRECTORY targets/sim/policies/ DESTINATION ${CMAKE_INSTALL_DATADIR}/smodp/policies
+          COMPONENT tools FILES_MATCHING PATTERN "*.smodp" PATTERN "README.md")
   install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT tools)
   install(FILES README.md BENCHMARKS.md DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT tools)
 endif()
