@@ -122,7 +122,10 @@ FakeVlm::FakeVlm(const std::string& scenario_json, const std::string& dir,
           "--port-file", port_file.c_str(), "--log", log_.c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
-  for (int i = 0; i < 200 && port_ == 0; ++i) {
+  // Python's start takes seconds on a loaded machine (sanitizer builds beside other jobs), so
+  // the wait is long; a server that exits is still reported at once.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (port_ == 0 && std::chrono::steady_clock::now() < deadline) {
     std::ifstream in(port_file);
     if (!(in >> port_)) {
       port_ = 0;
