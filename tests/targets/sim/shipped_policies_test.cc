@@ -4,10 +4,12 @@
 // the number of actions per chunk, which the file stores.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <vector>
 
 #include "common/command.h"
 
