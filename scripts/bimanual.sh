@@ -11,7 +11,8 @@
 #              DEMOS (100 per task), STEPS (20000), STRETCH (0 = train to the end), SEED (0),
 #              THREADS (2), WORKERS (collection processes, 0 = one per core),
 #              LOAD_BALANCE (context_and_chunks; "tokens" is the config's own), LAMBDA_LB (0.1),
-#              EPISODES (10 per task), N_EXEC (actions executed per chunk; 4).
+#              EPISODES (10 per task), N_EXEC (actions executed per chunk; 4),
+#              TOKENS_PER_VIEW (vision tokens per camera, a square; 0 = the config's own).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMODP=${1:-build/release/apps/smodp/smodp}
@@ -27,6 +28,7 @@ LOAD_BALANCE=${LOAD_BALANCE:-context_and_chunks}
 LAMBDA_LB=${LAMBDA_LB:-0.1}
 EPISODES=${EPISODES:-10}
 N_EXEC=${N_EXEC:-4}
+TOKENS_PER_VIEW=${TOKENS_PER_VIEW:-0}
 [ -x "$SMODP" ] || { echo "bimanual: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 mkdir -p "$OUT"
 run=$OUT/train
@@ -40,11 +42,14 @@ fi
 
 # aloha_edge with the load-balancing term chosen here (docs/model.md).
 cfg=$OUT/aloha_edge_lb.json
-/usr/bin/python3 - models/configs/aloha_edge.json "$cfg" "$LOAD_BALANCE" "$LAMBDA_LB" <<'EOF'
+/usr/bin/python3 - models/configs/aloha_edge.json "$cfg" "$LOAD_BALANCE" "$LAMBDA_LB" \
+  "$TOKENS_PER_VIEW" <<'EOF'
 import json, sys
-src, dst, load_balance, lambda_lb = sys.argv[1:]
+src, dst, load_balance, lambda_lb, tokens_per_view = sys.argv[1:]
 c = json.load(open(src))
 c.update(name="aloha_edge_lb", load_balance=load_balance, lambda_lb=float(lambda_lb))
+if int(tokens_per_view) > 0:
+    c.update(tokens_per_view=int(tokens_per_view))
 json.dump(c, open(dst, "w"), indent=2)
 EOF
 
