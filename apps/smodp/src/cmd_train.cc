@@ -60,6 +60,10 @@ int run_train(int argc, char** argv) {
   app.add_option("--threads", o.threads, "worker threads")->capture_default_str();
   app.add_option("--time-limit", o.time_limit_s, "stop and save after SEC seconds (0: none)");
   app.add_flag("--no-augment", no_augment, "no random-shift augmentation");
+  app.add_option("--proprio-dropout", o.proprio_dropout,
+                 "share of samples (0-1) whose proprio is replaced by its mean, so that a "
+                 "policy must read the cameras instead of extrapolating the measured joints")
+      ->check(CLI::Range(0.0, 1.0));
   app.add_flag("--skip-bad-demos", o.data_options.skip_bad_demos,
                "leave out demonstrations that fail their checks (warning and count) instead "
                "of stopping at the first");

@@ -1,14 +1,16 @@
 // Normalisation statistics and the seeded minibatch sampler.
+#include "smodp/trainer/sampler.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <set>
+#include <vector>
 
 #include "fixture.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
 #include "smodp/models/normalize.h"
-#include "smodp/trainer/sampler.h"
 
 namespace smodp::trainer {
 namespace {
@@ -156,6 +158,45 @@ TEST(Sampler, DeterministicForASeedAndIndependentOfHistory) {
   }
   EXPECT_NEAR(s1 / n, 0.0, 0.05);
   EXPECT_NEAR(s2 / n, 1.0, 0.08);
+}
+
+// Proprio dropout: a dropped sample carries the statistics' mean (0 once normalised), the
+// others the demo's own proprio; the share dropped follows the option, the choice is seeded,
+// and the rest of the batch is the batch without dropout.
+TEST(Sampler, ProprioDropoutReplacesTheShareAskedByTheMean) {
+  Fixture f = make("proprio_dropout");
+  const int P = f.cfg.proprio_dim, B = 8, steps = 50;
+  Sampler none(f.set, f.cfg, f.stats, 5, true, 0.0), half(f.set, f.cfg, f.stats, 5, true, 0.5),
+      again(f.set, f.cfg, f.stats, 5, true, 0.5), all(f.set, f.cfg, f.stats, 5, true, 1.0);
+  const std::vector<float> mean(f.stats.proprio_mean.begin(), f.stats.proprio_mean.end());
+  int dropped = 0;
+  for (int step = 0; step < steps; ++step) {
+    Batch a, b, c, d;
+    none.sample(step, B, &a);
+    half.sample(step, B, &b);
+    again.sample(step, B, &c);
+    all.sample(step, B, &d);
+    EXPECT_EQ(b.proprio, c.proprio);
+    EXPECT_EQ(a.images, b.images);
+    EXPECT_EQ(a.x0, b.x0);
+    EXPECT_EQ(a.eps, b.eps);
+    for (int i = 0; i < B; ++i) {
+      const auto row = [&](const Batch& x) {
+        return std::vector<float>(x.proprio.begin() + P * i, x.proprio.begin() + P * (i + 1));
+      };
+      const auto [di, t] = none.item(static_cast<int64_t>(step) * B + i);
+      const std::vector<float> own(f.set.demos[di].proprio.begin() + P * t,
+                                   f.set.demos[di].proprio.begin() + P * (t + 1));
+      EXPECT_EQ(row(a), own);
+      EXPECT_EQ(row(d), mean);
+      EXPECT_TRUE(row(b) == own || row(b) == mean);
+      dropped += row(b) == mean && own != mean;
+    }
+  }
+  // 400 draws at p = 0.5: 200 +- 10 (one sigma); +-50 is five sigma.
+  EXPECT_NEAR(dropped, steps * B / 2, 50);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, true, 1.5), DataError);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, true, -0.1), DataError);
 }
 
 TEST(Sampler, RandomShiftPadsByReplicationAndCropsBack) {

@@ -14,6 +14,7 @@ namespace {
 constexpr uint64_t kPermutationKey = 0x7065726D75746174ULL;
 constexpr uint64_t kSampleKey = 0x73616D706C657321ULL;
 constexpr uint64_t kNoiseWord = 1000;
+constexpr uint64_t kProprioDropWord = 1001;
 
 // A uniform integer in [0, n) from one 64-bit word (multiply-shift; the bias is below 2^-32
 // for any n this sees).
@@ -38,8 +39,8 @@ std::vector<SkillSegment> demo_segments(const Demo& d, const AnnotationSet& anno
     throw AnnotationError(annotations.source() + ": no annotation for " + d.where() +
                           " (looked for \"" + d.key() + "\", \"" + d.instruction + "/" + d.name +
                           "\" and \"" + d.name + "\")");
-  return to_segments(*a, d.length, d.control_freq,
-                     d.where() + " (annotation \"" + d.key() + "\")", end_tolerance_s);
+  return to_segments(*a, d.length, d.control_freq, d.where() + " (annotation \"" + d.key() + "\")",
+                     end_tolerance_s);
 }
 
 }  // namespace
@@ -204,8 +205,15 @@ void fill_images(const Demo& d, int t, int n_frames, const int* off_x, const int
 }
 
 Sampler::Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const NormStats& stats,
-                 uint64_t seed, bool augment)
-    : set_(set), cfg_(cfg), stats_(stats), seed_(seed), augment_(augment) {
+                 uint64_t seed, bool augment, double proprio_dropout)
+    : set_(set),
+      cfg_(cfg),
+      stats_(stats),
+      seed_(seed),
+      augment_(augment),
+      proprio_dropout_(proprio_dropout) {
+  if (!(proprio_dropout >= 0 && proprio_dropout <= 1))
+    throw DataError("proprio dropout must be in [0, 1], got " + std::to_string(proprio_dropout));
   for (int d = 0; d < static_cast<int>(set.demos.size()); ++d)
     for (int t = 0; t < set.demos[d].length; ++t) items_.emplace_back(d, t);
   if (items_.empty()) throw DataError("no samples");
@@ -253,7 +261,11 @@ void Sampler::sample(int64_t step, int batch_size, Batch* out) {
       oy[v] = static_cast<int>(below(models::noise_word(key, 2 + 2 * v), 2 * kShiftPad + 1));
     }
     fill_images(d, t, NF, ox.data(), oy.data(), out->images.data() + img * b);
-    std::copy_n(d.proprio.data() + static_cast<size_t>(t) * P, P, out->proprio.data() + P * b);
+    const float* proprio = d.proprio.data() + static_cast<size_t>(t) * P;
+    // Compared as a 53-bit fraction so that 0 drops none and 1 drops all.
+    const double u = static_cast<double>(models::noise_word(key, kProprioDropWord) >> 11) * 0x1p-53;
+    if (u < proprio_dropout_) proprio = stats_.proprio_mean.data();
+    std::copy_n(proprio, P, out->proprio.data() + P * b);
     const auto& goal = set_.task_embedding[set_.demo_task[di]];
     std::copy(goal.begin(), goal.end(), out->goal.begin() + static_cast<size_t>(U) * b);
     const auto& skill = set_.label_unit[set_.step_label[di][t]];

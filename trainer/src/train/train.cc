@@ -201,7 +201,7 @@ TrainSummary train(const TrainOptions& o) {
   sched.warmup = o.warmup >= 0 ? o.warmup : std::min<int64_t>(500, o.steps / 10);
   sched.total = o.steps;
 
-  Sampler sampler(set, cfg, read_stats(st.params), o.seed, o.augment);
+  Sampler sampler(set, cfg, read_stats(st.params), o.seed, o.augment, o.proprio_dropout);
   TrainModel model(cfg);
   LossLog log((fs::path(o.out_dir) / "losses.csv").string(), o.resume, st.step);
   const std::string png = (fs::path(o.out_dir) / "loss_curve.png").string();

@@ -57,10 +57,15 @@ inline constexpr int kShiftPad = 4;
 // epoch (a seeded permutation of every step of every demo per epoch); all per-sample
 // randomness (shift, diffusion step, noise) comes from a counter-based stream keyed by
 // (seed, step, sample).
+//
+// proprio_dropout is the share of samples whose proprio is replaced by the statistics' mean
+// (0 after normalisation): a policy whose actions are absolute joint targets can otherwise
+// predict most of a demonstration from the measured joints alone and never learn to read
+// the cameras, which are the only thing telling apart initial states that share one pose.
 class Sampler {
  public:
   Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const NormStats& stats,
-          uint64_t seed, bool augment = true);
+          uint64_t seed, bool augment = true, double proprio_dropout = 0);
   void sample(int64_t step, int batch_size, Batch* out);
 
   // The (demo, t) the sampler uses for global position p = step * B + b.
@@ -74,6 +79,7 @@ class Sampler {
   NormStats stats_;
   uint64_t seed_;
   bool augment_;
+  double proprio_dropout_;
   std::vector<std::pair<int, int>> items_;
   int64_t perm_epoch_ = -1;
   std::vector<uint32_t> perm_;

@@ -41,7 +41,8 @@ struct TrainOptions {
   int threads = 2;
   double time_limit_s = 0;  // > 0: stop (and save) after this many seconds
   bool augment = true;
-  bool progress = true;  // progress bar on stderr
+  double proprio_dropout = 0;  // share of samples trained without proprio (Sampler)
+  bool progress = true;        // progress bar on stderr
   DataOptions data_options;
   double end_tolerance_s = kDefaultEndToleranceS;
 };
