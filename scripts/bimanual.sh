@@ -13,7 +13,8 @@
 #              LOAD_BALANCE (context_and_chunks; "tokens" is the config's own), LAMBDA_LB (0.1),
 #              EPISODES (10 per task), N_EXEC (actions executed per chunk; 4),
 #              TOKENS_PER_VIEW (vision tokens per camera, a square; 0 = the config's own),
-#              PROPRIO_DROPOUT (share of training samples without proprio; 0).
+#              PROPRIO_DROPOUT (share of training samples without proprio; 0),
+#              AUGMENT (1: random-shift augmentation; 0: none).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMODP=${1:-build/release/apps/smodp/smodp}
@@ -31,6 +32,7 @@ EPISODES=${EPISODES:-10}
 N_EXEC=${N_EXEC:-4}
 TOKENS_PER_VIEW=${TOKENS_PER_VIEW:-0}
 PROPRIO_DROPOUT=${PROPRIO_DROPOUT:-0}
+AUGMENT=${AUGMENT:-1}
 [ -x "$SMODP" ] || { echo "bimanual: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 mkdir -p "$OUT"
 run=$OUT/train
@@ -57,7 +59,9 @@ EOF
 
 if [ "$(steps_done "$run")" -lt "$STEPS" ]; then
   log "training aloha_edge_lb ($(steps_done "$run") of $STEPS steps done)"
-  "$SMODP" train --config "$cfg" --data "$DATA" --annotations "$DATA/annotations.json" \
+  augment=()
+  [ "$AUGMENT" = 1 ] || augment=(--no-augment)
+  "$SMODP" train "${augment[@]}" --config "$cfg" --data "$DATA" --annotations "$DATA/annotations.json" \
     --steps "$STEPS" --batch 32 --lr 3e-4 --seed "$SEED" --threads "$THREADS" \
     --save-every 500 --resume --time-limit "$STRETCH" --proprio-dropout "$PROPRIO_DROPOUT" \
     --out "$run"
