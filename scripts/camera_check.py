@@ -16,28 +16,21 @@ import argparse
 import glob
 import json
 import os
-import subprocess
 import sys
 import tempfile
 
 import h5py
 import numpy as np
 
-VIEWS = ["cam_high", "cam_low", "cam_left_wrist", "cam_right_wrist"]
-JOINTS = ["waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate", "gripper"]
-NAMES = [f"{arm}_{j}" for arm in ("left", "right") for j in JOINTS]
+from open_loop import ALOHA_NAMES as NAMES, ALOHA_VIEWS as VIEWS, act as act_on_file
+
+OBS_PATH = os.path.join(tempfile.mkdtemp(prefix="smodp_camera_check_"), "obs.json")
 
 
-def act(smodp, model, obs, seed=0):
-    path = os.path.join(tempfile.gettempdir(), f"smodp_camera_check_{os.getpid()}.json")
-    with open(path, "w") as f:
+def act(smodp, model, obs):
+    with open(OBS_PATH, "w") as f:
         json.dump(obs, f)
-    r = subprocess.run([smodp, "act", "--model", model, "--obs", path, "--seed", str(seed)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        sys.exit("smodp act failed: " + r.stderr.strip())
-    out = json.loads(r.stdout)
-    return np.array(out["actions"]).reshape(out["horizon"], out["action_dim"])
+    return act_on_file(smodp, model, OBS_PATH, 0)
 
 
 def episode(fn, t):
