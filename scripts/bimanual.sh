@@ -14,7 +14,9 @@
 #              EPISODES (10 per task), N_EXEC (actions executed per chunk; 4),
 #              TOKENS_PER_VIEW (vision tokens per camera, a square; 0 = the config's own),
 #              PROPRIO_DROPOUT (share of training samples without proprio; 0),
-#              AUGMENT (1: random-shift augmentation; 0: none).
+#              AUGMENT (1: random-shift augmentation; 0: none), X0_WEIGHT_CAP (1: the plain
+#              eps loss; docs/model.md §10), FIRST_SKILL_REPEAT (1; docs/data.md),
+#              INIT_FROM (a checkpoint to start from; none).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SMODP=${1:-build/release/apps/smodp/smodp}
@@ -33,6 +35,9 @@ N_EXEC=${N_EXEC:-4}
 TOKENS_PER_VIEW=${TOKENS_PER_VIEW:-0}
 PROPRIO_DROPOUT=${PROPRIO_DROPOUT:-0}
 AUGMENT=${AUGMENT:-1}
+X0_WEIGHT_CAP=${X0_WEIGHT_CAP:-1}
+FIRST_SKILL_REPEAT=${FIRST_SKILL_REPEAT:-1}
+INIT_FROM=${INIT_FROM:-}
 [ -x "$SMODP" ] || { echo "bimanual: $SMODP is not an executable (pass the smodp binary)"; exit 2; }
 mkdir -p "$OUT"
 run=$OUT/train
@@ -59,11 +64,13 @@ EOF
 
 if [ "$(steps_done "$run")" -lt "$STEPS" ]; then
   log "training aloha_edge_lb ($(steps_done "$run") of $STEPS steps done)"
-  augment=()
-  [ "$AUGMENT" = 1 ] || augment=(--no-augment)
-  "$SMODP" train "${augment[@]}" --config "$cfg" --data "$DATA" --annotations "$DATA/annotations.json" \
+  extra=()
+  [ "$AUGMENT" = 1 ] || extra=(--no-augment)
+  [ -z "$INIT_FROM" ] || extra+=(--init-from "$INIT_FROM")
+  "$SMODP" train "${extra[@]}" --config "$cfg" --data "$DATA" --annotations "$DATA/annotations.json" \
     --steps "$STEPS" --batch 32 --lr 3e-4 --seed "$SEED" --threads "$THREADS" \
     --save-every 500 --resume --time-limit "$STRETCH" --proprio-dropout "$PROPRIO_DROPOUT" \
+    --x0-weight-cap "$X0_WEIGHT_CAP" --first-skill-repeat "$FIRST_SKILL_REPEAT" \
     --out "$run"
   if [ "$(steps_done "$run")" -lt "$STEPS" ]; then
     echo "bimanual: stopped at step $(steps_done "$run") of $STEPS; run the same command again"

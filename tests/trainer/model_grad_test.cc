@@ -277,6 +277,28 @@ TEST(TrainModel, RejectsMissingTensorsAndBadBatches) {
   params = params_for<float>(cfg, 1);
   batch.t[1] = cfg.train_steps;
   EXPECT_THROW(model.forward_backward(params, batch, nullptr), std::invalid_argument);
+  batch.t[1] = 0;
+  batch.weight = {1.0f};  // one weight for two samples
+  EXPECT_THROW(model.forward_backward(params, batch, nullptr), std::invalid_argument);
+  batch.weight = {1.0f, NAN};
+  EXPECT_THROW(model.forward_backward(params, batch, nullptr), std::invalid_argument);
+}
+
+// The batch's weights reach L_diff and nothing else: weights (2, 2) double it and leave the
+// other terms as they were.
+TEST(TrainModel, SampleWeightsScaleTheDiffusionLossOnly) {
+  const models::ModelConfig cfg =
+      small_config(models::RoutingMode::kSkill, models::AttentionMode::kBlock, false);
+  const auto params = params_for<float>(cfg, 1);
+  Batch batch = make_batch(cfg, 2, 1);
+  TrainModel model(cfg);
+  const LossTerms plain = model.forward_backward(params, batch, nullptr);
+  batch.weight = {2.0f, 2.0f};
+  const LossTerms doubled = model.forward_backward(params, batch, nullptr);
+  EXPECT_NEAR(doubled.diff, 2 * plain.diff, 1e-6 * plain.diff);
+  EXPECT_EQ(doubled.lb, plain.lb);
+  EXPECT_EQ(doubled.inter, plain.inter);
+  EXPECT_EQ(doubled.intra, plain.intra);
 }
 
 }  // namespace

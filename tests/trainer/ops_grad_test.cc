@@ -457,5 +457,30 @@ TEST_F(OpsGrad, Diffusion) {
       "eps_hat", [&] { return run(nullptr); }, p, grad);
 }
 
+// Per-sample weights scale each sample's term and its gradient: weights (1, 1) are the
+// unweighted loss, (0, 3) drop the first sample and triple the second; the gradient still
+// matches finite differences.
+TEST_F(OpsGrad, DiffusionWeightsEachSample) {
+  auto p = randn(rng, 12);
+  const std::vector<float> eps(12, 0.25f);
+  const M a = as_mat(p, 2, 3), b = as_mat(std::vector<double>(p.begin() + 6, p.end()), 2, 3);
+  const std::vector<float> ones = {1, 1}, w = {0, 3};
+  const double plain = diffusion<double>({&a, &b}, eps);
+  EXPECT_DOUBLE_EQ(diffusion<double>({&a, &b}, eps, nullptr, &ones), plain);
+  const double only_b = diffusion<double>({&b}, std::vector<float>(6, 0.25f));
+  EXPECT_NEAR(diffusion<double>({&a, &b}, eps, nullptr, &w), 3 * only_b / 2, 1e-12);
+  auto run = [&](std::vector<M>* d) {
+    const M a2 = as_mat(p, 2, 3), b2 = as_mat(std::vector<double>(p.begin() + 6, p.end()), 2, 3);
+    return diffusion<double>({&a2, &b2}, eps, d, &w);
+  };
+  std::vector<M> d;
+  run(&d);
+  EXPECT_EQ(d[0].norm(), 0.0);
+  std::vector<double> grad(as_vec(d[0]));
+  for (double v : as_vec(d[1])) grad.push_back(v);
+  expect_gradient(
+      "eps_hat", [&] { return run(nullptr); }, p, grad);
+}
+
 }  // namespace
 }  // namespace smodp::trainer

@@ -76,7 +76,7 @@ Mat<T> scaled_similarity(const Mat<T>& a, const Mat<T>& b, T tau) {
 
 template <class T>
 double diffusion(const std::vector<const Mat<T>*>& eps_hat, const std::vector<float>& eps,
-                 std::vector<Mat<T>>* deps_hat) {
+                 std::vector<Mat<T>>* deps_hat, const std::vector<float>* weight) {
   const int B = static_cast<int>(eps_hat.size());
   if (B == 0) return 0.0;
   const int H = static_cast<int>(eps_hat[0]->rows()), A = static_cast<int>(eps_hat[0]->cols());
@@ -86,8 +86,9 @@ double diffusion(const std::vector<const Mat<T>*>& eps_hat, const std::vector<fl
   for (int i = 0; i < B; ++i) {
     CMatMap<float> target(eps.data() + static_cast<size_t>(i) * H * A, H, A);
     const Mat<T> diff = *eps_hat[i] - target.template cast<T>();
-    sq += static_cast<double>(diff.squaredNorm());
-    if (deps_hat) (*deps_hat)[i] = diff * scale;
+    const T w = weight && !weight->empty() ? T((*weight)[i]) : T(1);
+    sq += static_cast<double>(w * diff.squaredNorm());
+    if (deps_hat) (*deps_hat)[i] = diff * (w * scale);
   }
   return sq / (static_cast<double>(B) * H * A);
 }
@@ -203,7 +204,7 @@ double intra_cl(const models::ModelConfig& cfg, const std::vector<Mat<T>>& logit
   template Mat<T> contrast_weights<T>(const Mat<T>&, double);                                \
   template T weighted_ce<T>(const Mat<T>&, const Mat<T>&, Mat<T>*);                          \
   template double diffusion<T>(const std::vector<const Mat<T>*>&, const std::vector<float>&, \
-                               std::vector<Mat<T>>*);                                        \
+                               std::vector<Mat<T>>*, const std::vector<float>*);             \
   template double load_balance<T>(                                                           \
       const models::ModelConfig&, const std::vector<std::vector<const Mat<T>*>>&,            \
       const std::vector<std::vector<const uint8_t*>>&, std::vector<Mat<T>>*);                \

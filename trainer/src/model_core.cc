@@ -61,6 +61,12 @@ void check_batch(const models::ModelConfig& cfg, const Batch& b) {
   need(b.eps.size(), B * HA, "eps");
   need(b.t.size(), B, "t");
   need(b.skill.size(), B * cfg.text_dim, "skill");
+  if (!b.weight.empty()) need(b.weight.size(), B, "weight");
+  for (float w : b.weight) {
+    if (!(w >= 0 && std::isfinite(w)))
+      throw std::invalid_argument("batch.weight holds " + std::to_string(w) +
+                                  "; weights must be finite and >= 0");
+  }
   for (int s : b.t) {
     if (s < 0 || s >= cfg.train_steps) {
       throw std::invalid_argument("batch.t holds step " + std::to_string(s) + " outside [0, " +
@@ -130,7 +136,7 @@ LossTerms ModelCore<T>::State::losses(const Batch& batch, bool want_grads) {
   std::vector<const Mat<T>*> eps_hat(B);
   for (int i = 0; i < B; ++i) eps_hat[i] = &tapes[i].eps_hat;
   std::vector<Mat<T>> deps_hat;
-  out.diff = diffusion<T>(eps_hat, batch.eps, &deps_hat);
+  out.diff = diffusion<T>(eps_hat, batch.eps, &deps_hat, &batch.weight);
   for (int i = 0; i < B; ++i) up[i].deps_hat = std::move(deps_hat[i]);
 
   if (cfg.has_moe()) {

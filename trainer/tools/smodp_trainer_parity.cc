@@ -30,6 +30,7 @@ smodp::trainer::Batch read_batch(const std::string& path, const smodp::models::M
   b.x0 = f.to_f32("x0");
   b.eps = f.to_f32("eps");
   b.skill = f.to_f32("skill");
+  if (f.find("weight")) b.weight = f.to_f32("weight");  // optional: L_diff's per-sample weights
   const std::vector<float> t = f.to_f32("t");
   b.size = static_cast<int>(t.size());
   for (float v : t) b.t.push_back(static_cast<int>(std::lround(v)));

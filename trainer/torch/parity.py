@@ -7,7 +7,8 @@ computes them, for the parity test.
 
 The batch file holds F32 images [B, V*Nf, S, S, 3] (0..255, image = view*n_frames + frame),
 proprio [B, P] raw, goal [B, U], x0 [B, H, A] normalised, eps [B, H, A], t [B] (integer
-steps stored as floats) and skill [B, U] (unit). x_t = sqrt(abar_t) x0 + sqrt(1-abar_t) eps.
+steps stored as floats), skill [B, U] (unit) and, optionally, weight [B] (each sample's L_diff
+weight). x_t = sqrt(abar_t) x0 + sqrt(1-abar_t) eps.
 """
 
 import argparse
@@ -43,6 +44,11 @@ def load_batch(path, cfg, dtype):
     if (t != t.round()).any() or (t < 0).any() or (t >= cfg.train_steps).any():
         raise SystemExit("parity: t must hold integer steps in [0, train_steps)")
     b["t"] = t.long()
+    if "weight" in tensors:
+        if tuple(tensors["weight"].shape) != (B,):
+            raise SystemExit(f"parity: batch tensor 'weight' has shape "
+                             f"{list(tensors['weight'].shape)}, expected [{B}]")
+        b["weight"] = tensors["weight"].to(dtype)
     return b
 
 
@@ -58,7 +64,7 @@ def run(model, batch):
     cfg = model.cfg
     x_t = noisy_actions(cfg, batch["x0"], batch["eps"], batch["t"])
     out = model(batch["images"], batch["proprio"], batch["goal"], x_t, batch["t"])
-    return losses.total_loss(cfg, out, batch["eps"], batch["skill"])
+    return losses.total_loss(cfg, out, batch["eps"], batch["skill"], batch.get("weight"))
 
 
 def main(argv=None):

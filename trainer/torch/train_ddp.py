@@ -203,7 +203,9 @@ def worker(rank, world, args):
             with sync:
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
                     out = ddp(images, b["proprio"].to(device), b["goal"].to(device), x_t, t)
-                total, terms = losses.total_loss(cfg, as_float(out), eps, b["skill"].to(device))
+                weight = losses.x0_weight(ab, args.x0_weight_cap)
+                total, terms = losses.total_loss(cfg, as_float(out), eps, b["skill"].to(device),
+                                                 weight)
                 (total / args.accum).backward()
             vals = {"loss": float(total), **{k: float(v) for k, v in terms.items()}}
             sums = vals if sums is None else {k: sums[k] + vals[k] for k in vals}
@@ -283,6 +285,9 @@ def main(argv=None):
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--weight-decay", type=float, default=0.05)
     ap.add_argument("--clip", type=float, default=1.0)
+    ap.add_argument("--x0-weight-cap", type=float, default=1.0,
+                    help="weigh each sample's diffusion loss by (1-abar_t)/abar_t clamped to "
+                         "[1, C], as smodp train --x0-weight-cap (1: the plain eps loss)")
     ap.add_argument("--ema", type=float, default=0.999)
     ap.add_argument("--control-hz", type=float, default=None,
                     help="control frequency of the annotations (default: the layout's, LIBERO 20 Hz, "
@@ -296,6 +301,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.accum < 1 or args.batch < 1 or args.steps < 1:
         ap.error("--steps, --batch and --accum must be positive")
+    if not (args.x0_weight_cap >= 1 and math.isfinite(args.x0_weight_cap)):
+        ap.error("--x0-weight-cap must be a finite number >= 1")
     args.warmup = max(1, min(args.warmup, args.steps))
     if args.index_only:
         # Builds the caches in one process (e.g. on a login node before the job), so the

@@ -64,6 +64,17 @@ int run_train(int argc, char** argv) {
                  "share of samples (0-1) whose proprio is replaced by its mean, so that a "
                  "policy must read the cameras instead of extrapolating the measured joints")
       ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--x0-weight-cap", o.x0_weight_cap,
+                 "weigh each sample's diffusion loss by (1 - abar_t) / abar_t, clamped to "
+                 "[1, C], so that high-noise steps, where the chunk must come from the "
+                 "observation, count as errors of the chunk itself (1: the plain eps loss)")
+      ->check(CLI::Range(1.0, 1e6))
+      ->capture_default_str();
+  app.add_option("--first-skill-repeat", o.first_skill_repeat,
+                 "put each step of every demo's first skill segment (its approach, where the "
+                 "initial state seen by the cameras decides the motion) K times into each epoch")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
   app.add_flag("--skip-bad-demos", o.data_options.skip_bad_demos,
                "leave out demonstrations that fail their checks (warning and count) instead "
                "of stopping at the first");

@@ -3,13 +3,16 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
 #include <vector>
 
 #include "fixture.h"
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
+#include "smodp/models/diffusion.h"
 #include "smodp/models/normalize.h"
 
 namespace smodp::trainer {
@@ -197,6 +200,67 @@ TEST(Sampler, ProprioDropoutReplacesTheShareAskedByTheMean) {
   EXPECT_NEAR(dropped, steps * B / 2, 50);
   EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, true, 1.5), DataError);
   EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, true, -0.1), DataError);
+}
+
+// The x0 weight: each sample weighs clamp((1 - abar_t) / abar_t, 1, cap) for its own step t;
+// cap 1 leaves the weights empty (the plain loss) and changes nothing else in the batch.
+TEST(Sampler, X0WeightFollowsTheNoiseLevelUpToTheCap) {
+  Fixture f = make("x0_weight");
+  Sampler plain(f.set, f.cfg, f.stats, 3), weighted(f.set, f.cfg, f.stats, 3, true, 0.0, 10.0);
+  std::vector<double> ab(f.cfg.train_steps);
+  models::alphas_cumprod(f.cfg, ab.data());
+  bool low = false, mid = false, capped = false;
+  for (int step = 0; step < 40; ++step) {
+    Batch a, b;
+    plain.sample(step, 8, &a);
+    weighted.sample(step, 8, &b);
+    EXPECT_TRUE(a.weight.empty());
+    ASSERT_EQ(b.weight.size(), 8u);
+    EXPECT_EQ(a.t, b.t);
+    EXPECT_EQ(a.x0, b.x0);
+    EXPECT_EQ(a.eps, b.eps);
+    for (int i = 0; i < 8; ++i) {
+      const double r = (1 - ab[b.t[i]]) / ab[b.t[i]];
+      EXPECT_FLOAT_EQ(b.weight[i], static_cast<float>(std::clamp(r, 1.0, 10.0)));
+      low |= r < 1;
+      mid |= r > 1 && r < 10;
+      capped |= r > 10;
+    }
+  }
+  EXPECT_TRUE(low && mid && capped);  // the draws cover all three parts of the clamp
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 3, true, 0.0, 0.5), DataError);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 3, true, 0.0, INFINITY), DataError);
+}
+
+// First-segment repeat: an epoch holds every step once plus each demo's first skill segment
+// K - 1 more times, so those steps are drawn K times as often; K = 1 is the plain epoch and
+// K < 1 is refused.
+TEST(Sampler, FirstSkillRepeatDrawsTheOpeningSegmentKTimesPerEpoch) {
+  Fixture f = make("first_skill_repeat");
+  int steps = 0, first = 0;
+  for (size_t d = 0; d < f.set.demos.size(); ++d) {
+    steps += f.set.demos[d].length;
+    const auto& label = f.set.step_label[d];
+    for (int t = 0; t < f.set.demos[d].length && label[t] == label[0]; ++t) ++first;
+  }
+  ASSERT_GT(first, 0);
+  ASSERT_LT(first, steps);  // the fixture's demos have more than one segment
+  const int K = 3, epoch = steps + (K - 1) * first;
+  Sampler plain(f.set, f.cfg, f.stats, 2), repeated(f.set, f.cfg, f.stats, 2, true, 0, 1, K);
+  std::map<std::pair<int, int>, int> count;
+  for (int p = 0; p < epoch; ++p) ++count[repeated.item(p)];
+  for (size_t d = 0; d < f.set.demos.size(); ++d) {
+    const auto& label = f.set.step_label[d];
+    bool opening = true;
+    for (int t = 0; t < f.set.demos[d].length; ++t) {
+      opening = opening && label[t] == label[0];
+      EXPECT_EQ((count[{static_cast<int>(d), t}]), opening ? K : 1) << d << " " << t;
+    }
+  }
+  std::set<std::pair<int, int>> once;
+  for (int p = 0; p < steps; ++p) once.insert(plain.item(p));
+  EXPECT_EQ(static_cast<int>(once.size()), steps);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 2, true, 0, 1, 0), DataError);
 }
 
 TEST(Sampler, RandomShiftPadsByReplicationAndCropsBack) {

@@ -23,7 +23,9 @@ import tempfile
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402
 
-from smodp_torch import checkpoint, config, safetensors  # noqa: E402
+import torch  # noqa: E402
+
+from smodp_torch import checkpoint, config, diffusion, losses, safetensors  # noqa: E402
 import parity  # noqa: E402
 
 REL = 1e-4
@@ -101,8 +103,12 @@ def main():
             common.smodp_init(smodp, cfg_path, params, seed=100 + i)
             common.perturb_checkpoint(params, seed=i)
             cfg = config.from_dict(d)
-            batch = common.write_batch(common.random_batch(cfg, 6, seed=i),
-                                       os.path.join(tmp, f"batch{i}.safetensors"))
+            b = common.random_batch(cfg, 6, seed=i)
+            if i == len(VARIANTS) - 1:  # the last variant also weighs L_diff per sample
+                ab = torch.from_numpy(diffusion.alphas_cumprod(cfg))[b["t"].long()]
+                b["weight"] = losses.x0_weight(ab, 10.0).float()
+                name += "/x0 weight"
+            batch = common.write_batch(b, os.path.join(tmp, f"batch{i}.safetensors"))
             ref = run_inprocess(params, batch, True)
             if i == 0:  # the command-line tool itself, once
                 f32 = run_side([sys.executable, PARITY_PY], params, batch, "f32", tmp)

@@ -205,7 +205,8 @@ void fill_images(const Demo& d, int t, int n_frames, const int* off_x, const int
 }
 
 Sampler::Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const NormStats& stats,
-                 uint64_t seed, bool augment, double proprio_dropout)
+                 uint64_t seed, bool augment, double proprio_dropout, double x0_weight_cap,
+                 int first_skill_repeat)
     : set_(set),
       cfg_(cfg),
       stats_(stats),
@@ -214,8 +215,25 @@ Sampler::Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const N
       proprio_dropout_(proprio_dropout) {
   if (!(proprio_dropout >= 0 && proprio_dropout <= 1))
     throw DataError("proprio dropout must be in [0, 1], got " + std::to_string(proprio_dropout));
-  for (int d = 0; d < static_cast<int>(set.demos.size()); ++d)
+  if (!(x0_weight_cap >= 1 && std::isfinite(x0_weight_cap)))
+    throw DataError("the x0 weight cap must be a finite number >= 1, got " +
+                    std::to_string(x0_weight_cap));
+  if (x0_weight_cap > 1) {
+    std::vector<double> ab(cfg.train_steps);
+    models::alphas_cumprod(cfg, ab.data());
+    for (double a : ab)
+      step_weight_.push_back(static_cast<float>(std::clamp((1 - a) / a, 1.0, x0_weight_cap)));
+  }
+  if (first_skill_repeat < 1)
+    throw DataError("the first skill segment's repeat must be >= 1, got " +
+                    std::to_string(first_skill_repeat));
+  for (int d = 0; d < static_cast<int>(set.demos.size()); ++d) {
     for (int t = 0; t < set.demos[d].length; ++t) items_.emplace_back(d, t);
+    const std::vector<int>& label = set.step_label[d];
+    for (int k = 1; k < first_skill_repeat; ++k)
+      for (int t = 0; t < set.demos[d].length && label[t] == label[0]; ++t)
+        items_.emplace_back(d, t);
+  }
   if (items_.empty()) throw DataError("no samples");
 }
 
@@ -248,6 +266,7 @@ void Sampler::sample(int64_t step, int batch_size, Batch* out) {
   out->eps.resize(static_cast<size_t>(H) * A * batch_size);
   out->t.resize(batch_size);
   out->skill.resize(static_cast<size_t>(U) * batch_size);
+  out->weight.resize(step_weight_.empty() ? 0 : batch_size);
   const uint64_t step_key = models::noise_word(seed_ ^ kSampleKey, static_cast<uint64_t>(step));
   std::vector<int> ox(V, kShiftPad), oy(V, kShiftPad);
   for (int b = 0; b < batch_size; ++b) {
@@ -255,6 +274,7 @@ void Sampler::sample(int64_t step, int batch_size, Batch* out) {
     const Demo& d = set_.demos[di];
     const uint64_t key = models::noise_word(step_key, static_cast<uint64_t>(b));
     out->t[b] = static_cast<int>(below(models::noise_word(key, 0), cfg_.train_steps));
+    if (!step_weight_.empty()) out->weight[b] = step_weight_[out->t[b]];
     // One shift per camera, shared by its history frames so the frames stay registered.
     for (int v = 0; v < V && augment_; ++v) {
       ox[v] = static_cast<int>(below(models::noise_word(key, 1 + 2 * v), 2 * kShiftPad + 1));

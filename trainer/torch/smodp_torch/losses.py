@@ -41,9 +41,21 @@ def weighted_ce(logits, w):
     return rows.mean()
 
 
-def diffusion(eps_hat, eps):
-    """L_diff: the mean of (eps_hat - eps)^2 over samples, horizon and action dimensions."""
-    return ((eps_hat - eps) ** 2).mean()
+def diffusion(eps_hat, eps, weight=None):
+    """L_diff: the mean of w_i (eps_hat - eps)^2 over samples, horizon and action dimensions
+    (weight [B], None: all 1)."""
+    sq = (eps_hat - eps) ** 2
+    if weight is None:
+        return sq.mean()
+    return (weight.to(sq.dtype)[:, None, None] * sq).mean()
+
+
+def x0_weight(ab, cap):
+    """Each sample's L_diff weight clamp((1 - abar_t) / abar_t, 1, cap) for its abar_t
+    (docs/model.md §10); None for cap 1, the plain loss."""
+    if cap <= 1:
+        return None
+    return ((1 - ab) / ab).clamp(1, cap)
 
 
 def inter_cl(z_hat, u, w, tau_c):
@@ -80,10 +92,11 @@ def load_balance(cfg, probs, kept):
     return torch.stack(terms).mean() if terms else None
 
 
-def total_loss(cfg, out, eps, skill):
-    """Returns (total, terms dict of 0-dim tensors: diff, lb, inter, intra)."""
+def total_loss(cfg, out, eps, skill, weight=None):
+    """Returns (total, terms dict of 0-dim tensors: diff, lb, inter, intra). weight: each
+    sample's L_diff weight (x0_weight), None: all 1."""
     zero = out["eps_hat"].new_zeros(())
-    diff = diffusion(out["eps_hat"], eps)
+    diff = diffusion(out["eps_hat"], eps, weight)
     w = contrast_weights(skill, cfg.keep_ratio)
     inter = inter_cl(out["z_hat"], skill, w, cfg.contrastive_temperature)
     lb = load_balance(cfg, out["probs"], out["kept"]) if cfg.has_moe else None

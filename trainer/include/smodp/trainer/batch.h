@@ -18,6 +18,8 @@ struct Batch {
   std::vector<float> eps;      // [B][H][A] the noise
   std::vector<int> t;          // [B] diffusion step in [0, train_steps)
   std::vector<float> skill;    // [B][U] unit text embedding u_i of the chunk's first skill label
+  // [B] each sample's weight in L_diff (docs/model.md §10, `--x0-weight-cap`); empty: all 1.
+  std::vector<float> weight;
 };
 
 }  // namespace smodp::trainer

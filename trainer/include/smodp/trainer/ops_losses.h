@@ -27,12 +27,13 @@ Mat<T> contrast_weights(const Mat<T>& u, double keep_ratio);
 template <class T>
 T weighted_ce(const Mat<T>& logits, const Mat<T>& w, Mat<T>* dlogits = nullptr);
 
-// L_diff: the mean over samples, horizon and action dimensions of (eps_hat - eps)^2.
-// eps_hat[i] is sample i's [H, A]; eps holds the batch's noise, sample-major. *deps_hat (if not
-// null) receives each sample's gradient.
+// L_diff: the mean over samples, horizon and action dimensions of w_i (eps_hat - eps)^2.
+// eps_hat[i] is sample i's [H, A]; eps holds the batch's noise, sample-major; weight holds w_i
+// per sample (null or empty: all 1). *deps_hat (if not null) receives each sample's gradient.
 template <class T>
 double diffusion(const std::vector<const Mat<T>*>& eps_hat, const std::vector<float>& eps,
-                 std::vector<Mat<T>>* deps_hat = nullptr);
+                 std::vector<Mat<T>>* deps_hat = nullptr,
+                 const std::vector<float>* weight = nullptr);
 
 // L_lb = E sum_e f_e P_e per layer over every token of the batch (`load_balance: tokens`), or
 // the mean of that term over the context tokens and over the chunk rows (`context_and_chunks`);

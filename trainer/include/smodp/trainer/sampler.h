@@ -62,10 +62,24 @@ inline constexpr int kShiftPad = 4;
 // (0 after normalisation): a policy whose actions are absolute joint targets can otherwise
 // predict most of a demonstration from the measured joints alone and never learn to read
 // the cameras, which are the only thing telling apart initial states that share one pose.
+//
+// x0_weight_cap > 1 gives each sample the L_diff weight clamp((1 - abar_t) / abar_t, 1, cap)
+// (docs/model.md §10): the eps loss weighs an error of the predicted chunk at diffusion step t
+// by abar_t / (1 - abar_t), so at high noise, where the chunk must come from the observation
+// alone, what only the cameras can tell costs almost nothing. Up to the cap this weight makes
+// those steps count as an error of the chunk itself would. 1 (the default) leaves the batch's
+// weights empty: every sample weighs 1.
+//
+// first_skill_repeat K > 1 puts each step of every demo's first skill segment (its opening
+// label, up to the first change) K times into each epoch instead of once. That segment (an
+// approach) is where the initial state, which only the cameras show, decides the motion; later
+// steps can mostly be predicted from the measured joints, so without it the samples that need
+// the cameras are a small share of every batch.
 class Sampler {
  public:
   Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const NormStats& stats,
-          uint64_t seed, bool augment = true, double proprio_dropout = 0);
+          uint64_t seed, bool augment = true, double proprio_dropout = 0, double x0_weight_cap = 1,
+          int first_skill_repeat = 1);
   void sample(int64_t step, int batch_size, Batch* out);
 
   // The (demo, t) the sampler uses for global position p = step * B + b.
@@ -80,6 +94,7 @@ class Sampler {
   uint64_t seed_;
   bool augment_;
   double proprio_dropout_;
+  std::vector<float> step_weight_;  // per diffusion step; empty: no weights
   std::vector<std::pair<int, int>> items_;
   int64_t perm_epoch_ = -1;
   std::vector<uint32_t> perm_;

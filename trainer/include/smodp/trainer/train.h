@@ -42,6 +42,8 @@ struct TrainOptions {
   double time_limit_s = 0;  // > 0: stop (and save) after this many seconds
   bool augment = true;
   double proprio_dropout = 0;  // share of samples trained without proprio (Sampler)
+  double x0_weight_cap = 1;    // > 1: L_diff weighted by clamp((1-abar)/abar, 1, cap) (Sampler)
+  int first_skill_repeat = 1;  // each demo's first skill segment K times per epoch (Sampler)
   bool progress = true;        // progress bar on stderr
   DataOptions data_options;
   double end_tolerance_s = kDefaultEndToleranceS;
