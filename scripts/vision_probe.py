@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""Can the policy's vision encoder read the initial state from the cameras when asked directly?
+
+Trains the config's vision encoder (docs/model.md §2, the PyTorch reference's modules, fresh
+weights) with a linear head on the tokens to regress the demonstrations' joint targets
+--ahead steps after each of the first --starts steps of every ALOHA-layout episode, where
+every episode shares one rest pose and only the images tell them apart. Reports the
+held-out R^2 per joint (every fifth episode is held out). A high R^2 means the encoder and
+the data carry the information, so a policy that ignores its cameras does so because of
+its training signal, not its eyes.
+
+With --checkpoint the encoder starts from a trained policy's weights instead, and the script
+first prints how much that encoder's vision tokens differ between the episodes (std over
+episodes relative to the tokens' mean norm, per camera): a policy cannot act on what its
+tokens do not carry.
+
+    scripts/vision_probe.py --data out/bi2/data --config models/configs/aloha_edge.json
+    scripts/vision_probe.py --data out/bi2/data --checkpoint out/bi2/train/model.safetensors
+"""
+import argparse
+import glob
+import os
+import sys
+import time
+
+import h5py
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "trainer",
+                                "torch"))
+import torch  # noqa: E402
+import torch.nn.functional as F  # noqa: E402
+
+from open_loop import ALOHA_NAMES as NAMES, ALOHA_VIEWS as VIEWS  # noqa: E402
+from smodp_torch import checkpoint, config, model  # noqa: E402
+
+
+def load(data, starts, ahead):
+    images, targets, episode = [], [], []
+    files = sorted(glob.glob(os.path.join(data, "*", "*.hdf5")))
+    if not files:
+        sys.exit(f"no */*.hdf5 episodes in {data}")
+    for i, fn in enumerate(files):
+        with h5py.File(fn, "r") as f:
+            act = f["action"][:]
+            for t in range(starts):
+                images.append(np.stack([f["observations/images/" + v][t] for v in VIEWS]))
+                targets.append(act[min(t + ahead, len(act) - 1)])
+                episode.append(i)
+        print(f"\rloading {i + 1}/{len(files)} episodes", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    return np.array(images), np.array(targets, dtype=np.float32), np.array(episode)
+
+
+def token_spread(m, x, episode, cfg):
+    """Per camera: std over episodes of its step-0 vision tokens / their mean norm."""
+    first = np.unique(episode, return_index=True)[1]
+    with torch.no_grad():
+        tok = torch.cat([m.encode_images(x[first[i:i + 64]]) for i in range(0, len(first), 64)])
+    g2 = cfg.tokens_per_view * cfg.n_frames
+    print("vision tokens at step 0, std over episodes / mean norm, per camera:")
+    for v, name in enumerate(VIEWS):
+        t = tok[:, v * g2:(v + 1) * g2]
+        print(f"  {name:16} {float(t.std(0).norm(dim=-1).mean() / t.mean(0).norm(dim=-1).mean()):.3f}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", required=True, help="folder of per-task folders of episode_*.hdf5")
+    ap.add_argument("--config", default="aloha_edge", help="built-in config name or JSON file")
+    ap.add_argument("--checkpoint", help="start from this policy's encoder (and its config)")
+    ap.add_argument("--starts", type=int, default=4, help="first N steps of each episode")
+    ap.add_argument("--ahead", type=int, default=15, help="target this many steps ahead")
+    ap.add_argument("--iterations", type=int, default=1000)
+    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    rng = np.random.default_rng(a.seed)
+    if a.checkpoint:
+        m, _ = checkpoint.load_model(a.checkpoint)
+        cfg = m.cfg
+    else:
+        cfg = config.load(a.config)
+        m = model.SMoDP(cfg)
+    images, y, episode = load(a.data, a.starts, a.ahead)
+    if images.shape[1] != cfg.n_views or images.shape[2] != cfg.image_size:
+        sys.exit(f"the episodes' {images.shape[1]} views of {images.shape[2]} px do not fit "
+                 f"the config's {cfg.n_views} of {cfg.image_size}")
+    std = y.std(0)
+    y = torch.from_numpy((y - y.mean(0)) / np.maximum(std, 1e-3))
+    x = torch.from_numpy(images).float()
+    if a.checkpoint:
+        token_spread(m, x, episode, cfg)
+    else:
+        m.norm.image_mean.copy_(x.mean((0, 1, 2, 3)) / 255.0)
+        m.norm.image_std.copy_(x.std((0, 1, 2, 3)) / 255.0)
+    head = torch.nn.Linear(cfg.vision_tokens * cfg.d_model, y.shape[1])
+    params = list(m.vision.parameters()) + list(head.parameters())
+    opt = torch.optim.AdamW(params, 3e-4)
+    test = episode % 5 == 0
+    train_idx, test_idx = np.where(~test)[0], np.where(test)[0]
+
+    def predict(idx):
+        return head(m.encode_images(x[idx]).flatten(1))
+
+    t0 = time.time()
+    for it in range(1, a.iterations + 1):
+        idx = rng.choice(train_idx, a.batch)
+        loss = F.mse_loss(predict(idx), y[idx])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if it % 100 == 0:
+            print(f"\riteration {it}/{a.iterations} loss {loss.item():.3f} "
+                  f"{time.time() - t0:.0f} s", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    with torch.no_grad():
+        p = torch.cat([predict(test_idx[i:i + 64]) for i in range(0, len(test_idx), 64)])
+    yt = y[test_idx]
+    print(f"{len(train_idx)} training and {len(test_idx)} held-out observations (steps 0-"
+          f"{a.starts - 1}), targets {a.ahead} steps ahead, {a.iterations} iterations")
+    print(f"{'joint':18} {'target std':>10} {'held-out R^2':>13}")
+    for j, n in enumerate(NAMES):
+        if std[j] < 1e-3:
+            print(f"{n:18} {std[j]:10.3f} {'-':>13}")
+            continue
+        r2 = 1 - float(((p[:, j] - yt[:, j]) ** 2).mean() / yt[:, j].var())
+        print(f"{n:18} {std[j]:10.3f} {r2:13.2f}")
+
+
+if __name__ == "__main__":
+    main()
