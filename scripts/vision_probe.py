@@ -71,7 +71,8 @@ def main():
     ap.add_argument("--checkpoint", help="start from this policy's encoder (and its config)")
     ap.add_argument("--starts", type=int, default=4, help="first N steps of each episode")
     ap.add_argument("--ahead", type=int, default=15, help="target this many steps ahead")
-    ap.add_argument("--iterations", type=int, default=1000)
+    ap.add_argument("--iterations", type=int, default=1000,
+                    help="probe training iterations (0 with --checkpoint: the token spread only)")
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
@@ -94,6 +95,8 @@ def main():
     x = torch.from_numpy(images).float()
     if a.checkpoint:
         token_spread(m, x, episode, cfg)
+        if a.iterations == 0:
+            return
     else:
         m.norm.image_mean.copy_(x.mean((0, 1, 2, 3)) / 255.0)
         m.norm.image_std.copy_(x.std((0, 1, 2, 3)) / 255.0)
