@@ -73,6 +73,10 @@ def main():
     ap.add_argument("--ahead", type=int, default=15, help="target this many steps ahead")
     ap.add_argument("--iterations", type=int, default=1000,
                     help="probe training iterations (0 with --checkpoint: the token spread only)")
+    ap.add_argument("--head", choices=["tokens", "pooled"], default="tokens",
+                    help="tokens: a linear map of all tokens side by side; pooled: one linear "
+                         "map shared by every token, averaged over them (what an attention row "
+                         "with even weights and one value projection can read)")
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
@@ -100,14 +104,16 @@ def main():
     else:
         m.norm.image_mean.copy_(x.mean((0, 1, 2, 3)) / 255.0)
         m.norm.image_std.copy_(x.std((0, 1, 2, 3)) / 255.0)
-    head = torch.nn.Linear(cfg.vision_tokens * cfg.d_model, y.shape[1])
+    pooled = a.head == "pooled"
+    head = torch.nn.Linear(cfg.d_model if pooled else cfg.vision_tokens * cfg.d_model, y.shape[1])
     params = list(m.vision.parameters()) + list(head.parameters())
     opt = torch.optim.AdamW(params, 3e-4)
     test = episode % 5 == 0
     train_idx, test_idx = np.where(~test)[0], np.where(test)[0]
 
     def predict(idx):
-        return head(m.encode_images(x[idx]).flatten(1))
+        tokens = m.encode_images(x[idx])
+        return head(tokens.mean(1)) if pooled else head(tokens.flatten(1))
 
     t0 = time.time()
     for it in range(1, a.iterations + 1):
