@@ -21,8 +21,9 @@ bool positive(int v, const char* key, char* err, size_t len) {
 }  // namespace
 
 int ModelConfig::pool_grid() const {
-  for (int g = 1; g * g <= tokens_per_view; ++g)
-    if (g * g == tokens_per_view) return g;
+  const int cells = vision_cells();
+  for (int g = 1; g * g <= cells; ++g)
+    if (g * g == cells) return g;
   return 0;
 }
 
@@ -76,8 +77,12 @@ bool validate(const ModelConfig& c, char* err, size_t len) {
     if (c.cnn_channels[i] % c.gn_groups != 0)
       return fail(err, len, "gn_groups", "must divide every entry of cnn_channels");
   }
+  const char* cells_key = c.pool_cells != 0 ? "pool_cells" : "tokens_per_view";
+  if (c.pool_cells < 0) return fail(err, len, "pool_cells", "must be 0 or a positive integer");
   if (c.pool_grid() == 0)
-    return fail(err, len, "tokens_per_view", "must be a perfect square (1, 4, 9, 16, ...)");
+    return fail(err, len, cells_key, "must be a perfect square (1, 4, 9, 16, ...)");
+  if (c.vision_cells() % c.tokens_per_view != 0)
+    return fail(err, len, "tokens_per_view", "must divide pool_cells (cells per token)");
   {
     int s = c.image_size;
     for (int i = 0; i < c.cnn_stages; ++i) {
@@ -85,7 +90,7 @@ bool validate(const ModelConfig& c, char* err, size_t len) {
       s /= 2;
     }
     if (s % c.pool_grid() != 0)
-      return fail(err, len, "tokens_per_view",
+      return fail(err, len, cells_key,
                   "the pooling grid must divide the CNN's output size "
                   "(image_size / 2^cnn_stages)");
   }

@@ -107,7 +107,7 @@ void for_each_tensor(const ModelConfig& cfg, TensorVisitor visit, void* user) {
       e.norm(n, cfg.cnn_channels[i + 1]);
     }
   }
-  e.linear("vision.proj", D, cfg.cnn_out_channels());
+  e.linear("vision.proj", D, cfg.vision_token_width());
   e.emit("vision.view_embed", TensorRole::kEmbedding, 2, cfg.n_views, D);
 
   e.set_scope(Module::kContext);

@@ -53,7 +53,8 @@ void Exec::encode_images(const Observation& obs) {
         r = tmp;
       }
     }
-    // Average-pool to g x g cells, row-major, each a row of `cells` (tokens_per_view x cout).
+    // Average-pool to g x g cells, row-major, each a row of `cells` (g^2 x cout); a token
+    // reads cells_per_token consecutive rows as one row of vision_token_width.
     const float inv = 1.0f / static_cast<float>(cell * cell);
     for (int gy = 0; gy < g; ++gy)
       for (int gx = 0; gx < g; ++gx) {
@@ -67,9 +68,9 @@ void Exec::encode_images(const Observation& obs) {
           dst[k] = sum * inv;
         }
       }
-    // Tokens of image n sit at rows n * g^2 ...; images are ordered view-major.
+    // Tokens of image n sit at rows n * tokens_per_view ...; images are ordered view-major.
     float* rows = bufs.ctx + static_cast<long>(n) * cfg.tokens_per_view * D;
-    linear(tensors.vision_proj, bufs.cells, cfg.tokens_per_view, cout, rows, D);
+    linear(tensors.vision_proj, bufs.cells, cfg.tokens_per_view, cfg.vision_token_width(), rows, D);
     const float* view = f32(tensors.view_embed) + static_cast<long>(n / cfg.n_frames) * D;
     for (int tkn = 0; tkn < cfg.tokens_per_view; ++tkn)
       for (int d = 0; d < D; ++d) rows[tkn * D + d] += view[d];

@@ -34,6 +34,7 @@ Status read_config(const fb::Config* in, models::ModelConfig* out) {
   c.n_frames = in->n_frames();
   c.image_size = in->image_size();
   c.tokens_per_view = in->tokens_per_view();
+  c.pool_cells = in->pool_cells();
   const auto* ch = in->cnn_channels();
   if (!ch || ch->size() == 0 || ch->size() > static_cast<uint32_t>(models::kMaxCnnStages))
     return Status::Error(ErrorCode::kCorruptModel,
@@ -63,7 +64,8 @@ Status read_config(const fb::Config* in, models::ModelConfig* out) {
                           c.top_k,        c.expert_hidden,   c.router_hidden, c.horizon,
                           c.action_dim,   c.proprio_dim,     c.n_views,       c.n_frames,
                           c.image_size,   c.tokens_per_view, c.gn_groups,     c.text_dim,
-                          c.skill_hidden, c.train_steps,     c.infer_steps,   c.n_exec};
+                          c.skill_hidden, c.train_steps,     c.infer_steps,   c.n_exec,
+                          c.pool_cells};
   for (int64_t d : dims)
     if (d > kMaxDim)
       return Status::Error(ErrorCode::kCorruptModel, "config: a size is %lld, above the limit %lld",

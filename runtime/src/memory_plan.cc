@@ -67,7 +67,7 @@ Status plan_memory(const models::ModelConfig& c, MemoryPlan* out) {
   // The widest input of any linear, padded like the int8 weight rows (zeros past `in`).
   uint64_t widest = std::max<uint64_t>(
       {D, F, static_cast<uint64_t>(c.skill_hidden), U, static_cast<uint64_t>(c.router_hidden),
-       static_cast<uint64_t>(c.cnn_out_channels()), static_cast<uint64_t>(c.proprio_dim), A});
+       static_cast<uint64_t>(c.vision_token_width()), static_cast<uint64_t>(c.proprio_dim), A});
   widest = (widest + 63) / 64 * 64;
   const uint64_t rows = T + 1;  // every token plus the router's chunk row
 
@@ -79,7 +79,7 @@ Status plan_memory(const models::ModelConfig& c, MemoryPlan* out) {
   p.floats("vision.fmap_a", fmap);
   p.floats("vision.fmap_b", fmap);
   p.floats("vision.fmap_c", fmap);
-  p.floats("vision.cells", static_cast<uint64_t>(c.tokens_per_view) * c.cnn_out_channels());
+  p.floats("vision.cells", static_cast<uint64_t>(c.vision_cells()) * c.cnn_out_channels());
   // Convolution scratch: the zero-padded input in the kernel's layout and its flat output.
   uint64_t conv_pad = 0, conv_flat = 0;
   exec::conv_scratch_floats(c, &conv_pad, &conv_flat);

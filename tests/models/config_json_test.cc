@@ -68,6 +68,10 @@ TEST(ConfigJson, InconsistentValuesAreNamed) {
   EXPECT_NE(error_of(R"({"top_k": 5, "n_experts": 4})").find("top_k"), std::string::npos);
   EXPECT_NE(error_of(R"({"d_model": 66, "n_heads": 4})").find("n_heads"), std::string::npos);
   EXPECT_NE(error_of(R"({"tokens_per_view": 3})").find("tokens_per_view"), std::string::npos);
+  EXPECT_NE(error_of(R"({"pool_cells": 8})").find("pool_cells"), std::string::npos);
+  EXPECT_NE(error_of(R"({"pool_cells": -4})").find("pool_cells"), std::string::npos);
+  EXPECT_NE(error_of(R"({"pool_cells": 4, "tokens_per_view": 3})").find("must divide pool_cells"),
+            std::string::npos);
   EXPECT_NE(error_of(R"({"attention": "sparse"})").find("attention"), std::string::npos);
   EXPECT_NE(error_of(R"({"n_layers": "six"})").find("n_layers"), std::string::npos);
   EXPECT_NE(error_of(R"({"infer_steps": 7})").find("infer_steps"), std::string::npos);
@@ -90,6 +94,19 @@ TEST(ConfigJson, ModesParse) {
   EXPECT_TRUE(c.renormalize_gates);
   EXPECT_TRUE(c.intra_layer(0));
   EXPECT_FALSE(c.intra_layer(1));
+}
+
+TEST(ConfigJson, PoolCellsConcatenateCellsIntoFewerTokens) {
+  const auto c = config_from_json(R"({"tokens_per_view": 1, "pool_cells": 4})");
+  EXPECT_EQ(c.pool_grid(), 2);
+  EXPECT_EQ(c.cells_per_token(), 4);
+  EXPECT_EQ(c.vision_token_width(), 4 * c.cnn_out_channels());
+  EXPECT_EQ(c.vision_tokens(), c.n_views * c.n_frames);
+  EXPECT_EQ(config_from_json(config_to_json(c, -1)), c);
+  // Absent means a token per cell, and a config without it writes none (older readers).
+  const auto d = load_config("tiny");
+  EXPECT_EQ(d.vision_token_width(), d.cnn_out_channels());
+  EXPECT_EQ(config_to_json(d, -1).find("pool_cells"), std::string::npos);
 }
 
 TEST(ConfigJson, MissingFileNamesBuiltins) {

@@ -149,18 +149,22 @@ Mat vision_tokens(const Model& m, const std::vector<uint8_t>& img, int view) {
   }
   const int g = c.pool_grid(), cell = y.side / g;
   const auto& ve = m.t("vision.view_embed");
+  // A token is cells_per_token consecutive cells (row-major) side by side.
   Mat out;
+  Vec v;
   for (int gy = 0; gy < g; ++gy)
     for (int gx = 0; gx < g; ++gx) {
-      Vec v(y.ch, 0.0);
       for (int ch = 0; ch < y.ch; ++ch) {
+        double sum = 0.0;
         for (int py = 0; py < cell; ++py)
-          for (int px = 0; px < cell; ++px) v[ch] += y.at(ch, gy * cell + py, gx * cell + px);
-        v[ch] /= cell * cell;
+          for (int px = 0; px < cell; ++px) sum += y.at(ch, gy * cell + py, gx * cell + px);
+        v.push_back(sum / (cell * cell));
       }
+      if (static_cast<int>(v.size()) < c.vision_token_width()) continue;
       Vec tok = m.lin("vision.proj", v);
       for (int d = 0; d < c.d_model; ++d) tok[d] += ve[static_cast<size_t>(view) * c.d_model + d];
       out.push_back(tok);
+      v.clear();
     }
   return out;
 }

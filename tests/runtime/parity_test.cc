@@ -25,11 +25,12 @@ struct Case {
   models::AttentionMode attention;
   models::RoutingMode routing;
   bool renormalize;
+  bool one_token_per_view = false;  // tiny's 2 x 2 cells side by side in one token
 };
 
 std::string name_of(const Case& k) {
   return std::string(models::to_string(k.attention)) + "/" + models::to_string(k.routing) +
-         (k.renormalize ? "/renorm" : "");
+         (k.renormalize ? "/renorm" : "") + (k.one_token_per_view ? "/cells" : "");
 }
 
 models::Checkpoint checkpoint_for(const Case& k, uint64_t seed = 3) {
@@ -37,6 +38,10 @@ models::Checkpoint checkpoint_for(const Case& k, uint64_t seed = 3) {
   c.attention = k.attention;
   c.routing = k.routing;
   c.renormalize_gates = k.renormalize;
+  if (k.one_token_per_view) {
+    c.pool_cells = c.tokens_per_view;
+    c.tokens_per_view = 1;
+  }
   models::Checkpoint ck = models::init_checkpoint(c, seed);
   // Non-neutral statistics so normalisation and de-normalisation are part of the comparison.
   ck.at("norm.image_mean") = {0.4f, 0.5f, 0.6f};
@@ -105,6 +110,7 @@ std::vector<Case> all_cases() {
       out.push_back({a, r, false});
   out.push_back({models::AttentionMode::kBlock, models::RoutingMode::kSkill, true});
   out.push_back({models::AttentionMode::kFull, models::RoutingMode::kNoise, true});
+  out.push_back({models::AttentionMode::kBlock, models::RoutingMode::kSkill, false, true});
   return out;
 }
 

@@ -120,14 +120,23 @@ struct Mode {
   models::AttentionMode attention;
   bool renorm;
   models::LoadBalance balance = models::LoadBalance::kTokens;
+  bool one_token_per_view = false;  // the 2 x 2 cells side by side in one token
+  // Seed of the parameters. With one token per view, seed 7 puts a ReLU of the stem within
+  // 1e-5 of its kink, so the central difference at h = 1e-5 straddles it (it matches the
+  // analytic gradient at h = 1e-6 and 1e-7); seed 8 is an ordinary point.
+  uint64_t param_seed = 7;
 };
 
 class ModelGrad : public ::testing::TestWithParam<Mode> {};
 
 TEST_P(ModelGrad, EveryParameterTensorMatchesFiniteDifferences) {
   const Mode m = GetParam();
-  const models::ModelConfig cfg = small_config(m.routing, m.attention, m.renorm, m.balance);
-  auto params = params_for<double>(cfg, 7);
+  models::ModelConfig cfg = small_config(m.routing, m.attention, m.renorm, m.balance);
+  if (m.one_token_per_view) {
+    cfg.pool_cells = cfg.tokens_per_view;
+    cfg.tokens_per_view = 1;
+  }
+  auto params = params_for<double>(cfg, m.param_seed);
   const Batch batch = make_batch(cfg, 4, 11);
   ModelCore<double> core(cfg);
   ModelCore<double>::Params grads;
@@ -180,7 +189,9 @@ INSTANTIATE_TEST_SUITE_P(
                       Mode{models::RoutingMode::kDense, models::AttentionMode::kFull, false},
                       Mode{models::RoutingMode::kSkill, models::AttentionMode::kFull, true},
                       Mode{models::RoutingMode::kSkill, models::AttentionMode::kBlock, false,
-                           models::LoadBalance::kContextAndChunks}));
+                           models::LoadBalance::kContextAndChunks},
+                      Mode{models::RoutingMode::kSkill, models::AttentionMode::kBlock, false,
+                           models::LoadBalance::kTokens, true, 8}));
 
 TEST(TrainModel, ResultDoesNotDependOnThreadCount) {
   const models::ModelConfig cfg =

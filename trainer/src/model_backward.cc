@@ -198,17 +198,19 @@ void context_tokens_backward(const models::ModelConfig& cfg, const Net<T>& net, 
 template <class T>
 void encode_images_backward(const models::ModelConfig& cfg, const Net<T>& net, const Net<T>& g,
                             const SampleTape<T>& tp, const Mat<T>& dctx, Scratch<T>& s) {
-  const int D = cfg.d_model, M = cfg.n_views * cfg.n_frames, g2 = cfg.tokens_per_view;
-  const Mat<T> dvis = dctx.topRows(M * g2);
+  const int D = cfg.d_model, M = cfg.n_views * cfg.n_frames, nt = cfg.tokens_per_view;
+  const int g2 = cfg.vision_cells(), cout = cfg.cnn_out_channels();
+  const Mat<T> dvis = dctx.topRows(M * nt);
   for (int m = 0; m < M; ++m) {
-    add_rows(grad(g.view_embed) + (m / cfg.n_frames) * D, Mat<T>(dvis.middleRows(m * g2, g2)));
+    add_rows(grad(g.view_embed) + (m / cfg.n_frames) * D, Mat<T>(dvis.middleRows(m * nt, nt)));
   }
   Mat<T> dpooled;
   Linear<T>::backward(net.vision_proj, tp.pooled, dvis, grad(g.vision_proj), &dpooled);
   Mat<T> dfeat;
   for (int m = 0; m < M; ++m) {
-    AvgPoolTokens<T>::backward(Mat<T>(dpooled.middleRows(m * g2, g2)), cfg.feature_size(),
-                               cfg.pool_grid(), dfeat);
+    AvgPoolTokens<T>::backward(
+        Mat<T>(CMatMap<T>(dpooled.data() + static_cast<size_t>(m) * g2 * cout, g2, cout)),
+        cfg.feature_size(), cfg.pool_grid(), dfeat);
     vision_encoder_backward(cfg, net, g, tp.images[m], dfeat, s);
   }
 }

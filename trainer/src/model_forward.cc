@@ -71,7 +71,7 @@ Net<T> build_net(const models::ModelConfig& cfg,
       st.down_norm = aff(pre, cfg.cnn_channels[i + 1]);
     }
   }
-  net.vision_proj = lin("vision.proj", D, cfg.cnn_out_channels());
+  net.vision_proj = lin("vision.proj", D, cfg.vision_token_width());
   net.view_embed = lookup("vision.view_embed");
   net.ctx_proprio = lin("ctx.proprio", D, cfg.proprio_dim);
   net.ctx_goal = lin("ctx.goal", D, cfg.text_dim);
@@ -179,14 +179,17 @@ void vision_encoder(const models::ModelConfig& cfg, const Net<T>& net, ImageTape
 }
 
 // §1-§2: every image of sample i normalised, encoded, pooled to g x g cells and projected to
-// its tokens plus its view's embedding: the first V Nf g^2 rows of C (before ctx.pos).
+// its tokens plus its view's embedding: the first V Nf tokens_per_view rows of C (before
+// ctx.pos). tp.pooled holds one token's cells side by side per row (row-major cells, so
+// cells_per_token consecutive cell rows are one token row).
 template <class T>
 void encode_images(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
                    SampleTape<T>& tp, Scratch<T>& s) {
   const int D = cfg.d_model, S = cfg.image_size, M = cfg.n_views * cfg.n_frames;
-  const int g = cfg.pool_grid(), g2 = g * g;
+  const int g = cfg.pool_grid(), g2 = g * g, nt = cfg.tokens_per_view;
+  const int cout = cfg.cnn_out_channels();
   tp.images.resize(M);
-  tp.pooled.resize(M * g2, cfg.cnn_out_channels());
+  tp.pooled.resize(M * nt, cfg.vision_token_width());
   const size_t img_px = static_cast<size_t>(S) * S * 3;
   for (int m = 0; m < M; ++m) {
     ImageTape<T>& im = tp.images[m];
@@ -194,13 +197,13 @@ void encode_images(const models::ModelConfig& cfg, const Net<T>& net, const Batc
     vision_encoder(cfg, net, im, s);
     const Mat<T>& feat = cfg.cnn_stages > 0 ? im.stages.back().y_mid : im.y0;
     AvgPoolTokens<T>::forward(feat, cfg.feature_size(), g, s.cells);
-    tp.pooled.middleRows(m * g2, g2) = s.cells;
+    MatMap<T>(tp.pooled.data() + static_cast<size_t>(m) * g2 * cout, g2, cout) = s.cells;
   }
   tp.ctx.resize(cfg.context_tokens(), D);
   Linear<T>::forward(net.vision_proj, tp.pooled, s.proj);
   for (int m = 0; m < M; ++m) {
     const int v = m / cfg.n_frames;
-    tp.ctx.middleRows(m * g2, g2) = s.proj.middleRows(m * g2, g2).rowwise() +
+    tp.ctx.middleRows(m * nt, nt) = s.proj.middleRows(m * nt, nt).rowwise() +
                                     Eigen::Map<const RowVec<T>>(net.view_embed + v * D, D);
   }
 }

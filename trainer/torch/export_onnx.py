@@ -279,10 +279,11 @@ class Exporter:
         y = g.op("AveragePool", [y], kernel_shape=[cell, cell], strides=[cell, cell])
         y = g.op("Transpose", [g.op("Reshape", [y, g.ints("s.cells", [N, ch[-1], grid * grid])])],
                  perm=[0, 2, 1])
-        tok = self.linear(g, g.op("Reshape", [y, g.ints("s.cell_rows", [-1, ch[-1]])]),
-                          "vision.proj")
+        tok = self.linear(g, g.op("Reshape", [y, g.ints("s.cell_rows",
+                                                        [-1, cfg.vision_token_width])]),
+                          "vision.proj")  # a row: cells_per_token cells side by side
         view = np.repeat(self.w("vision.view_embed"), cfg.n_frames, axis=0)[:, None, :]
-        tok = g.op("Add", [g.op("Reshape", [tok, g.ints("s.img_cells", [N, grid * grid, D])]),
+        tok = g.op("Add", [g.op("Reshape", [tok, g.ints("s.img_cells", [N, cfg.tokens_per_view, D])]),
                            g.const("vision.view_embed_per_image", view)])
         tok = g.op("Reshape", [tok, g.ints("s.rows_d", [-1, D])])
         sd = self.w("norm.proprio_std")

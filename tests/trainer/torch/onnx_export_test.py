@@ -8,7 +8,8 @@ Tolerance: max |a_onnx - a_runtime| <= 2e-5 on the de-normalised actions (observ
 3.6e-6: both sides are float32 with different summation orders; the DDIM clip and the ten
 steps do not amplify it), gates within 1e-6, experts equal. Also checked: the unrolled
 chunk graph equals the two-graph loop, the sidecar's names and shapes are the graphs', a
-causal / noise-routed variant (per-step experts, the masked attention), an expert that no
+causal / noise-routed variant (per-step experts, the masked attention), one token per view
+from its pooled cells side by side (`pool_cells`), an expert that no
 row chooses, opset 13 (LayerNorm spelled out), refusal of an unknown operator, and clear
 errors for a missing or corrupt checkpoint.
 
@@ -172,6 +173,13 @@ class AgainstRuntime(unittest.TestCase):
                                   os.path.join(self.tmp.name, "causal_noise.json"))
         cfg, model_path, out = self.prepare("causal_noise", src, 4)
         self.check_chunk(cfg, model_path, out, 6, 99)
+
+    def test_cells_side_by_side_in_one_token_match_the_runtime(self):
+        src = common.write_config(common.variant("tiny", "block", "skill", tokens_per_view=1,
+                                                 pool_cells=4),
+                                  os.path.join(self.tmp.name, "cells.json"))
+        cfg, model_path, out = self.prepare("cells", src, 6)
+        self.check_chunk(cfg, model_path, out, 8, 5)
 
     def test_an_expert_no_row_chooses(self):
         cfg, model_path, out = self.prepare("starved", "tiny", 5, starve=3)

@@ -31,6 +31,7 @@ import parity  # noqa: E402
 REL = 1e-4
 VARIANTS = [("block", "skill", {}), ("causal", "skill", {}), ("full", "skill", {}),
             ("block", "noise", {}), ("causal", "dense", {}), ("full", "noise", {}),
+            ("block", "skill", {"tokens_per_view": 1, "pool_cells": 4}),
             ("block", "skill", {"load_balance": "context_and_chunks"})]
 PARITY_PY = os.path.join(common.TORCH_DIR, "parity.py")
 
@@ -96,7 +97,7 @@ def main():
     errors = []
     with tempfile.TemporaryDirectory() as tmp:
         for i, (attention, routing, extra) in enumerate(VARIANTS):
-            name = "/".join([attention, routing, *extra.values()])
+            name = "/".join([attention, routing, *map(str, extra.values())])
             d = common.variant("tiny", attention, routing, **extra)
             cfg_path = common.write_config(d, os.path.join(tmp, f"cfg{i}.json"))
             params = os.path.join(tmp, f"params{i}.safetensors")

@@ -137,7 +137,10 @@ class Config(unittest.TestCase):
                               ({"d_model": 64.0}, ["d_model", "integer"]),
                               ({"renormalize_gates": 1}, ["renormalize_gates"]),
                               ({"intra_layers": [2]}, ["intra_layers"]),
-                              ({"tokens_per_view": 3}, ["tokens_per_view"])]:
+                              ({"tokens_per_view": 3}, ["tokens_per_view"]),
+                              ({"pool_cells": 8}, ["pool_cells", "perfect square"]),
+                              ({"pool_cells": 4, "tokens_per_view": 3},
+                               ["tokens_per_view", "must divide pool_cells"])]:
             with self.assertRaises(config.ConfigError) as cm:
                 config.from_dict(dict(good, **change))
             for w in words:

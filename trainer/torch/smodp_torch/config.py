@@ -47,6 +47,7 @@ class ModelConfig:
     n_frames: int = 1
     image_size: int = 64
     tokens_per_view: int = 4
+    pool_cells: int = 0  # 0: tokens_per_view (a token per cell)
     cnn_channels: tuple = (8, 16)
     gn_groups: int = 4
     text_dim: int = 32
@@ -72,10 +73,22 @@ class ModelConfig:
         return len(self.cnn_channels)
 
     @property
+    def vision_cells(self):
+        return self.pool_cells or self.tokens_per_view
+
+    @property
+    def cells_per_token(self):
+        return self.vision_cells // self.tokens_per_view
+
+    @property
+    def vision_token_width(self):
+        return self.cells_per_token * self.cnn_channels[-1]
+
+    @property
     def pool_grid(self):
         g = 1
-        while g * g <= self.tokens_per_view:
-            if g * g == self.tokens_per_view:
+        while g * g <= self.vision_cells:
+            if g * g == self.vision_cells:
                 return g
             g += 1
         return 0
@@ -110,6 +123,8 @@ class ModelConfig:
     def to_dict(self):
         d = dataclasses.asdict(self)
         d["cnn_channels"] = list(self.cnn_channels)
+        if not self.pool_cells:
+            del d["pool_cells"]  # as the C++ writer: absent means a token per cell
         d["intra_layers"] = "all" if self.intra_layers == "all" else list(self.intra_layers)
         return d
 
@@ -127,7 +142,7 @@ class ModelConfig:
 
 _INT_KEYS = {"d_model", "n_layers", "n_heads", "n_experts", "top_k", "expert_hidden",
              "router_hidden", "horizon", "action_dim", "proprio_dim", "n_exec", "n_views",
-             "n_frames", "image_size", "tokens_per_view", "gn_groups", "text_dim",
+             "n_frames", "image_size", "tokens_per_view", "pool_cells", "gn_groups", "text_dim",
              "skill_hidden", "train_steps", "infer_steps"}
 _FLOAT_KEYS = {"router_temperature", "lambda_lb", "lambda_inter", "lambda_intra",
                "contrastive_temperature", "keep_ratio"}
@@ -235,15 +250,20 @@ def validate(c):
             fail("cnn_channels", "every stage needs a positive channel count")
         if ch % c.gn_groups:
             fail("gn_groups", "must divide every entry of cnn_channels")
+    cells_key = "pool_cells" if c.pool_cells else "tokens_per_view"
+    if c.pool_cells < 0:
+        fail("pool_cells", "must be 0 or a positive integer")
     if c.pool_grid == 0:
-        fail("tokens_per_view", "must be a perfect square (1, 4, 9, 16, ...)")
+        fail(cells_key, "must be a perfect square (1, 4, 9, 16, ...)")
+    if c.vision_cells % c.tokens_per_view:
+        fail("tokens_per_view", "must divide pool_cells (cells per token)")
     s = c.image_size
     for _ in range(c.cnn_stages):
         if s % 2:
             fail("image_size", "must be divisible by 2^cnn_stages")
         s //= 2
     if s % c.pool_grid:
-        fail("tokens_per_view", "the pooling grid must divide the CNN's output size "
+        fail(cells_key, "the pooling grid must divide the CNN's output size "
              "(image_size / 2^cnn_stages)")
     if c.d_model % 2:
         fail("d_model", "must be even (sinusoidal step embedding)")

@@ -127,7 +127,7 @@ class _Vision(nn.Module):
         self.stem_norm = _GroupNorm(g, ch[0], eps=LN_EPS)
         self.stages = nn.ModuleList(
             _Stage(c, ch[i + 1] if i + 1 < len(ch) else 0, g) for i, c in enumerate(ch))
-        self.proj = _linear(ch[-1], cfg.d_model)
+        self.proj = _linear(cfg.vision_token_width, cfg.d_model)
         self.view_embed = nn.Parameter(torch.zeros(cfg.n_views, cfg.d_model))
 
 
@@ -289,7 +289,7 @@ class SMoDP(nn.Module):
         return self.context_tokens(self.encode_images(images), proprio, goal)
 
     def encode_images(self, images):
-        """§1-§2: images [B, V*Nf, S, S, 3] 0..255 -> vision tokens [B, V*Nf*g*g, D]."""
+        """§1-§2: images [B, V*Nf, S, S, 3] 0..255 -> vision tokens [B, V*Nf*tokens_per_view, D]."""
         cfg, st = self.cfg, self.norm
         B, N = images.shape[:2]
         x = images.reshape(B * N, cfg.image_size, cfg.image_size, 3).permute(0, 3, 1, 2)
@@ -300,9 +300,12 @@ class SMoDP(nn.Module):
             y = stage(y)
         g = cfg.pool_grid
         y = F.avg_pool2d(y, cfg.feature_size // g)  # g x g cells, row-major below
-        tok = vis.proj(y.flatten(2).transpose(1, 2))  # [B*N, g*g, D]
+        # A token's row is cells_per_token consecutive cells side by side.
+        cells = y.flatten(2).transpose(1, 2)  # [B*N, g*g, C]
+        nt = cfg.tokens_per_view
+        tok = vis.proj(cells.reshape(B * N, nt, cfg.vision_token_width))  # [B*N, nt, D]
         view = vis.view_embed.repeat_interleave(cfg.n_frames, dim=0)  # image n -> view n // Nf
-        return (tok.reshape(B, N, g * g, -1) + view[None, :, None, :]).reshape(B, N * g * g, -1)
+        return (tok.reshape(B, N, nt, -1) + view[None, :, None, :]).reshape(B, N * nt, -1)
 
     def context_tokens(self, tok, proprio, goal):
         """§3: C = [vision tokens; ctx.proprio(p_n); ctx.goal(g)] + ctx.pos."""

@@ -54,7 +54,7 @@ def tensor_list(cfg):
         if i + 1 < len(ch):
             conv(f"vision.stages.{i}.down", ch[i + 1], c)
             norm(f"vision.stages.{i}.down_norm", ch[i + 1])
-    linear("vision.proj", D, ch[-1])
+    linear("vision.proj", D, cfg.vision_token_width)
     emit("vision.view_embed", EMBEDDING, cfg.n_views, D)
 
     set_scope("context")

@@ -53,7 +53,10 @@ struct ModelConfig {
   int n_views = 2;          // V cameras
   int n_frames = 1;         // frames of history per camera
   int image_size = 64;      // square images, pixels
-  int tokens_per_view = 4;  // per camera and frame; a perfect square g*g
+  int tokens_per_view = 4;  // per camera and frame
+  // Cells g*g of the average pool per camera and frame (a perfect square); 0 means
+  // tokens_per_view. Each token concatenates pool_cells / tokens_per_view consecutive cells.
+  int pool_cells = 0;
   int cnn_stages = 2;
   int cnn_channels[kMaxCnnStages] = {8, 16, 0, 0, 0, 0};
   int gn_groups = 4;
@@ -79,7 +82,10 @@ struct ModelConfig {
 
   // Derived sizes (not stored in JSON).
   int head_dim() const { return d_model / n_heads; }
-  int pool_grid() const;  // g with g*g == tokens_per_view, 0 if not a square
+  int vision_cells() const { return pool_cells != 0 ? pool_cells : tokens_per_view; }
+  int pool_grid() const;  // g with g*g == vision_cells(), 0 if not a square
+  int cells_per_token() const { return vision_cells() / tokens_per_view; }
+  int vision_token_width() const { return cells_per_token() * cnn_out_channels(); }
   int vision_tokens() const { return n_views * n_frames * tokens_per_view; }
   int context_tokens() const { return vision_tokens() + 2; }  // + proprio + goal
   int total_tokens() const { return context_tokens() + horizon; }
