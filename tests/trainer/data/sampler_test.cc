@@ -18,6 +18,30 @@
 namespace smodp::trainer {
 namespace {
 
+SamplerOptions no_augment() {
+  SamplerOptions o;
+  o.augment = false;
+  return o;
+}
+
+SamplerOptions with_dropout(double p) {
+  SamplerOptions o;
+  o.proprio_dropout = p;
+  return o;
+}
+
+SamplerOptions with_cap(double c) {
+  SamplerOptions o;
+  o.x0_weight_cap = c;
+  return o;
+}
+
+SamplerOptions with_repeat(int k) {
+  SamplerOptions o;
+  o.first_skill_repeat = k;
+  return o;
+}
+
 struct Fixture {
   models::ModelConfig cfg;
   TrainingSet set;
@@ -85,7 +109,7 @@ TEST(Stats, MatchTheData) {
 
 TEST(Sampler, ChunkRepeatsTheLastActionPastTheEnd) {
   Fixture f = make("chunk_end");
-  Sampler s(f.set, f.cfg, f.stats, 7, false);
+  Sampler s(f.set, f.cfg, f.stats, 7, no_augment());
   const int H = f.cfg.horizon, A = f.cfg.action_dim;
   Batch b;
   bool saw_end = false;
@@ -169,8 +193,10 @@ TEST(Sampler, DeterministicForASeedAndIndependentOfHistory) {
 TEST(Sampler, ProprioDropoutReplacesTheShareAskedByTheMean) {
   Fixture f = make("proprio_dropout");
   const int P = f.cfg.proprio_dim, B = 8, steps = 50;
-  Sampler none(f.set, f.cfg, f.stats, 5, true, 0.0), half(f.set, f.cfg, f.stats, 5, true, 0.5),
-      again(f.set, f.cfg, f.stats, 5, true, 0.5), all(f.set, f.cfg, f.stats, 5, true, 1.0);
+  Sampler none(f.set, f.cfg, f.stats, 5, with_dropout(0.0)),
+      half(f.set, f.cfg, f.stats, 5, with_dropout(0.5)),
+      again(f.set, f.cfg, f.stats, 5, with_dropout(0.5)),
+      all(f.set, f.cfg, f.stats, 5, with_dropout(1.0));
   const std::vector<float> mean(f.stats.proprio_mean.begin(), f.stats.proprio_mean.end());
   int dropped = 0;
   for (int step = 0; step < steps; ++step) {
@@ -198,15 +224,15 @@ TEST(Sampler, ProprioDropoutReplacesTheShareAskedByTheMean) {
   }
   // 400 draws at p = 0.5: 200 +- 10 (one sigma); +-50 is five sigma.
   EXPECT_NEAR(dropped, steps * B / 2, 50);
-  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, true, 1.5), DataError);
-  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, true, -0.1), DataError);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, with_dropout(1.5)), DataError);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 5, with_dropout(-0.1)), DataError);
 }
 
 // The x0 weight: each sample weighs clamp((1 - abar_t) / abar_t, 1, cap) for its own step t;
 // cap 1 leaves the weights empty (the plain loss) and changes nothing else in the batch.
 TEST(Sampler, X0WeightFollowsTheNoiseLevelUpToTheCap) {
   Fixture f = make("x0_weight");
-  Sampler plain(f.set, f.cfg, f.stats, 3), weighted(f.set, f.cfg, f.stats, 3, true, 0.0, 10.0);
+  Sampler plain(f.set, f.cfg, f.stats, 3), weighted(f.set, f.cfg, f.stats, 3, with_cap(10.0));
   std::vector<double> ab(f.cfg.train_steps);
   models::alphas_cumprod(f.cfg, ab.data());
   bool low = false, mid = false, capped = false;
@@ -228,8 +254,8 @@ TEST(Sampler, X0WeightFollowsTheNoiseLevelUpToTheCap) {
     }
   }
   EXPECT_TRUE(low && mid && capped);  // the draws cover all three parts of the clamp
-  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 3, true, 0.0, 0.5), DataError);
-  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 3, true, 0.0, INFINITY), DataError);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 3, with_cap(0.5)), DataError);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 3, with_cap(INFINITY)), DataError);
 }
 
 // First-segment repeat: an epoch holds every step once plus each demo's first skill segment
@@ -246,7 +272,7 @@ TEST(Sampler, FirstSkillRepeatDrawsTheOpeningSegmentKTimesPerEpoch) {
   ASSERT_GT(first, 0);
   ASSERT_LT(first, steps);  // the fixture's demos have more than one segment
   const int K = 3, epoch = steps + (K - 1) * first;
-  Sampler plain(f.set, f.cfg, f.stats, 2), repeated(f.set, f.cfg, f.stats, 2, true, 0, 1, K);
+  Sampler plain(f.set, f.cfg, f.stats, 2), repeated(f.set, f.cfg, f.stats, 2, with_repeat(K));
   std::map<std::pair<int, int>, int> count;
   for (int p = 0; p < epoch; ++p) ++count[repeated.item(p)];
   for (size_t d = 0; d < f.set.demos.size(); ++d) {
@@ -260,7 +286,7 @@ TEST(Sampler, FirstSkillRepeatDrawsTheOpeningSegmentKTimesPerEpoch) {
   std::set<std::pair<int, int>> once;
   for (int p = 0; p < steps; ++p) once.insert(plain.item(p));
   EXPECT_EQ(static_cast<int>(once.size()), steps);
-  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 2, true, 0, 1, 0), DataError);
+  EXPECT_THROW(Sampler(f.set, f.cfg, f.stats, 2, with_repeat(0)), DataError);
 }
 
 TEST(Sampler, RandomShiftPadsByReplicationAndCropsBack) {
@@ -279,7 +305,8 @@ TEST(Sampler, RandomShiftPadsByReplicationAndCropsBack) {
       }
   // Augmentation moves the picture by at most kShiftPad pixels: with it on, some sample differs
   // from the unshifted frame, and off it equals the frame exactly.
-  Sampler on(f.set, f.cfg, f.stats, 5, true), off(f.set, f.cfg, f.stats, 5, false);
+  Sampler on(f.set, f.cfg, f.stats, 5, SamplerOptions{}),
+      off(f.set, f.cfg, f.stats, 5, no_augment());
   Batch a, b;
   on.sample(0, 8, &a);
   off.sample(0, 8, &b);

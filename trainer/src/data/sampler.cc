@@ -205,14 +205,16 @@ void fill_images(const Demo& d, int t, int n_frames, const int* off_x, const int
 }
 
 Sampler::Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const NormStats& stats,
-                 uint64_t seed, bool augment, double proprio_dropout, double x0_weight_cap,
-                 int first_skill_repeat)
+                 uint64_t seed, const SamplerOptions& options)
     : set_(set),
       cfg_(cfg),
       stats_(stats),
       seed_(seed),
-      augment_(augment),
-      proprio_dropout_(proprio_dropout) {
+      augment_(options.augment),
+      proprio_dropout_(options.proprio_dropout) {
+  const double proprio_dropout = options.proprio_dropout;
+  const double x0_weight_cap = options.x0_weight_cap;
+  const int first_skill_repeat = options.first_skill_repeat;
   if (!(proprio_dropout >= 0 && proprio_dropout <= 1))
     throw DataError("proprio dropout must be in [0, 1], got " + std::to_string(proprio_dropout));
   if (!(x0_weight_cap >= 1 && std::isfinite(x0_weight_cap)))

@@ -201,8 +201,12 @@ TrainSummary train(const TrainOptions& o) {
   sched.warmup = o.warmup >= 0 ? o.warmup : std::min<int64_t>(500, o.steps / 10);
   sched.total = o.steps;
 
-  Sampler sampler(set, cfg, read_stats(st.params), o.seed, o.augment, o.proprio_dropout,
-                  o.x0_weight_cap, o.first_skill_repeat);
+  SamplerOptions so;
+  so.augment = o.augment;
+  so.proprio_dropout = o.proprio_dropout;
+  so.x0_weight_cap = o.x0_weight_cap;
+  so.first_skill_repeat = o.first_skill_repeat;
+  Sampler sampler(set, cfg, read_stats(st.params), o.seed, so);
   TrainModel model(cfg);
   LossLog log((fs::path(o.out_dir) / "losses.csv").string(), o.resume, st.step);
   const std::string png = (fs::path(o.out_dir) / "loss_curve.png").string();

@@ -75,11 +75,17 @@ inline constexpr int kShiftPad = 4;
 // approach) is where the initial state, which only the cameras show, decides the motion; later
 // steps can mostly be predicted from the measured joints, so without it the samples that need
 // the cameras are a small share of every batch.
+struct SamplerOptions {
+  bool augment = true;
+  double proprio_dropout = 0;
+  double x0_weight_cap = 1;
+  int first_skill_repeat = 1;
+};
+
 class Sampler {
  public:
   Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const NormStats& stats,
-          uint64_t seed, bool augment = true, double proprio_dropout = 0, double x0_weight_cap = 1,
-          int first_skill_repeat = 1);
+          uint64_t seed, const SamplerOptions& options = {});
   void sample(int64_t step, int batch_size, Batch* out);
 
   // The (demo, t) the sampler uses for global position p = step * B + b.
