@@ -24,18 +24,12 @@ import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "trainer",
                                 "torch"))
-from smodp_torch import checkpoint, diffusion, text  # noqa: E402
+from smodp_torch import checkpoint, data, diffusion, text  # noqa: E402
 
 from open_loop import ALOHA_NAMES, ALOHA_VIEWS  # noqa: E402
 
 
-def normalise(a, lo, hi):
-    """docs/model.md §1: min-max to [-1, 1]; a dimension whose range is below 1e-4 is centred."""
-    r = hi - lo
-    return np.where(r < 1e-4, a - (lo + hi) / 2, 2 * (a - lo) / np.maximum(r, 1e-12) - 1)
-
-
-def first_steps(files, horizon, lo, hi):
+def first_steps(files, horizon, stats):
     images, proprio, x0, instruction = [], [], [], None
     for fn in files:
         with h5py.File(fn, "r") as f:
@@ -43,7 +37,7 @@ def first_steps(files, horizon, lo, hi):
             proprio.append(f["observations/qpos"][0])
             a = f["action"][:]
             a = a[np.minimum(np.arange(horizon), len(a) - 1)]
-            x0.append(normalise(a, lo, hi))
+            x0.append(data.normalize_actions(torch.from_numpy(a).float(), stats).numpy())
             instruction = f.attrs["language_instruction"]
     if isinstance(instruction, bytes):
         instruction = instruction.decode()
@@ -68,8 +62,8 @@ def main():
                    key=lambda f: int(os.path.basename(f)[8:-5]))[:a.episodes]
     if len(files) < 2:
         sys.exit(f"need at least 2 episodes in {a.data}")
-    lo, hi = m.norm.action_min.numpy(), m.norm.action_max.numpy()
-    images, proprio, x0, instruction = first_steps(files, cfg.horizon, lo, hi)
+    stats = {"action_min": m.norm.action_min.numpy(), "action_max": m.norm.action_max.numpy()}
+    images, proprio, x0, instruction = first_steps(files, cfg.horizon, stats)
     goal = torch.tensor(text.lexical_embedding(instruction, cfg.text_dim)).float()
     goal = goal[None].expand(len(files), -1)
     other = images.roll(1, 0)
