@@ -14,8 +14,14 @@ first prints how much that encoder's vision tokens differ between the episodes (
 episodes relative to the tokens' mean norm, per camera): a policy cannot act on what its
 tokens do not carry.
 
+With --save the probed encoder is written back into the whole policy (the --checkpoint's, or
+a fresh one of --config with `smodp init`'s weights) as a checkpoint that
+`smodp train --init-from` starts from: the encoder arrives already reading the place, and
+`--freeze vision` keeps it so while the rest learns to use it.
+
     scripts/vision_probe.py --data out/bi2/data --config models/configs/aloha_edge.json
     scripts/vision_probe.py --data out/bi2/data --checkpoint out/bi2/train/model.safetensors
+    scripts/vision_probe.py --data out/bi2/data --config cfg.json --save init.safetensors
 """
 import argparse
 import glob
@@ -80,6 +86,9 @@ def main():
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--save", help="write the policy with the probed encoder to this checkpoint")
+    ap.add_argument("--init-seed", type=int, default=0,
+                    help="without --checkpoint: the seed of the fresh policy's weights")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -90,6 +99,8 @@ def main():
     else:
         cfg = config.load(a.config)
         m = model.SMoDP(cfg)
+        m.load_tensors({k: torch.from_numpy(v) for k, v in
+                        checkpoint.init_tensors(cfg, a.init_seed).items()})
     images, y, episode = load(a.data, a.starts, a.ahead)
     if images.shape[1] != cfg.n_views or images.shape[2] != cfg.image_size:
         sys.exit(f"the episodes' {images.shape[1]} views of {images.shape[2]} px do not fit "
@@ -138,6 +149,9 @@ def main():
             continue
         r2 = 1 - float(((p[:, j] - yt[:, j]) ** 2).mean() / yt[:, j].var())
         print(f"{n:18} {std[j]:10.3f} {r2:13.2f}")
+    if a.save:
+        checkpoint.save_model(m, a.save)
+        print(f"wrote {a.save} (the policy with this encoder; smodp train --init-from)")
 
 
 if __name__ == "__main__":

@@ -48,7 +48,9 @@ int run_train(int argc, char** argv) {
   app.add_option("--seed", o.seed, "seed of init, sampling, noise and augmentation")
       ->capture_default_str();
   app.add_option("--freeze", freeze,
-                 "none, or experts (train only the skill predictor and routers)")
+                 "none; experts (train only the skill predictor and routers); or vision "
+                 "(keep the image encoder of --init-from, e.g. one from scripts/vision_probe.py "
+                 "--save, and train the rest)")
       ->capture_default_str();
   app.add_option("--init-from", o.init_from, "start from this checkpoint's weights");
   app.add_option("--stats", o.stats,
@@ -106,7 +108,7 @@ int run_train(int argc, char** argv) {
   if (!views.empty()) o.data_options.view_keys = split(views);
   if (!proprio.empty()) o.data_options.proprio_keys = split(proprio);
   if (!trainer::parse_freeze(freeze, &o.freeze)) {
-    std::fprintf(stderr, "smodp train: error: --freeze must be none or experts\n");
+    std::fprintf(stderr, "smodp train: error: --freeze must be none, experts or vision\n");
     return 2;
   }
   o.export_ema = !no_ema;

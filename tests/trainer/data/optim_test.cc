@@ -1,11 +1,12 @@
 // AdamW against hand-computed values, the learning-rate schedule, clipping, EMA, freezing.
+#include "smodp/trainer/optim.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
-#include "smodp/trainer/optim.h"
 
 namespace smodp::trainer {
 namespace {
@@ -85,7 +86,32 @@ TEST(AdamW, FreezeExpertsTrainsOnlySkillPredictorAndRouters) {
   FreezeMode m;
   EXPECT_TRUE(parse_freeze("experts", &m));
   EXPECT_EQ(m, FreezeMode::kExperts);
+  EXPECT_TRUE(parse_freeze("vision", &m));
+  EXPECT_EQ(m, FreezeMode::kVision);
+  EXPECT_STREQ(to_string(FreezeMode::kVision), "vision");
   EXPECT_FALSE(parse_freeze("everything", &m));
+}
+
+// A pretrained encoder stays as loaded; everything it feeds learns.
+TEST(AdamW, FreezeVisionKeepsEveryEncoderTensorAndTrainsTheRest) {
+  const auto cfg = models::load_config("tiny");
+  AdamW opt(cfg, FreezeMode::kVision, {});
+  TensorMap p = models::init_checkpoint(cfg, 3).tensors;
+  const TensorMap p0 = p;
+  TensorMap g = zeros_like(p);
+  for (auto& [k, v] : g)
+    for (auto& x : v) x = 0.1f;
+  opt.step(&p, g, 0.01);
+  int64_t frozen = 0;
+  for (const auto& s : models::tensor_list(cfg)) {
+    const bool moved = p[s.name] != p0.at(s.name);
+    const bool vision = std::string(s.name).rfind("vision.", 0) == 0;
+    const bool statistic = s.role == models::TensorRole::kStatistic;
+    EXPECT_EQ(moved, !vision && !statistic) << s.name;
+    if (vision) frozen += s.numel();
+  }
+  EXPECT_GT(frozen, 0);
+  EXPECT_EQ(opt.trainable_parameters() + frozen, opt.total_parameters());
 }
 
 TEST(LrSchedule, WarmupThenCosine) {

@@ -10,18 +10,28 @@ bool parse_freeze(const std::string& s, FreezeMode* out) {
     *out = FreezeMode::kNone;
   else if (s == "experts")
     *out = FreezeMode::kExperts;
+  else if (s == "vision")
+    *out = FreezeMode::kVision;
   else
     return false;
   return true;
 }
 
 const char* to_string(FreezeMode m) {
-  return m == FreezeMode::kNone ? "none" : "experts";
+  switch (m) {
+    case FreezeMode::kExperts:
+      return "experts";
+    case FreezeMode::kVision:
+      return "vision";
+    default:
+      return "none";
+  }
 }
 
 bool is_trainable(const models::TensorSpec& spec, FreezeMode mode) {
   if (spec.role == models::TensorRole::kStatistic) return false;
   if (mode == FreezeMode::kNone) return true;
+  if (mode == FreezeMode::kVision) return spec.module != models::Module::kVision;
   return spec.module == models::Module::kSkill || spec.module == models::Module::kRouter;
 }
 

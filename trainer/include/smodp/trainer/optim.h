@@ -16,7 +16,7 @@ namespace smodp::trainer {
 // kNone: every parameter trains. kExperts (transfer fine-tuning): only the skill predictor
 // (Module::kSkill) and the routers (Module::kRouter) train; experts and everything else keep
 // their values. Statistics (norm.*) never train.
-enum class FreezeMode { kNone, kExperts };
+enum class FreezeMode { kNone, kExperts, kVision };
 bool parse_freeze(const std::string& s, FreezeMode* out);
 const char* to_string(FreezeMode m);
 bool is_trainable(const models::TensorSpec& spec, FreezeMode mode);
