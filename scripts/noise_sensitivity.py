@@ -5,7 +5,7 @@ At the first step of a task's episodes every arm stands in the same rest pose, s
 images tell the episodes apart. For diffusion steps t, this noises each episode's own first
 chunk (one fixed eps), runs the PyTorch reference of the checkpoint once with the episode's
 images and once with the next episode's, and prints, for one joint, the rms error of the
-implied clean chunk x0_hat = (x_t - sqrt(1 - abar_t) eps_hat) / sqrt(abar_t) against the
+implied clean chunk x0_hat (from eps_hat, or from v_hat for a v-predicting config) against the
 demonstration's, how much x0_hat moves when the images are swapped, and the spread of the
 demonstrations' chunks over episodes (all in normalised action units). A denoiser that reads
 the cameras moves x0_hat by about the spread where x_t says little (large t).
@@ -79,8 +79,8 @@ def main():
             ab = abar[t]
             x_t = ab.sqrt() * x0 + (1 - ab).sqrt() * eps
             steps = torch.full((len(files),), t, dtype=torch.long)
-            x_hat = [(x_t - (1 - ab).sqrt() * m(im, proprio, goal, x_t, steps)["eps_hat"]) /
-                     ab.sqrt() for im in (images, other)]
+            x_hat = [diffusion.clean_estimate(ab, m(im, proprio, goal, x_t, steps)["eps_hat"], x_t,
+                                              cfg.prediction) for im in (images, other)]
             err = float((x_hat[0] - x0)[..., j].pow(2).mean().sqrt())
             moved = float((x_hat[0] - x_hat[1])[..., j].pow(2).mean().sqrt())
             print(f"{t:3d} {err:17.4f} {moved:21.4f}")

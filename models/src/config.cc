@@ -115,6 +115,7 @@ bool validate(const ModelConfig& c, char* err, size_t len) {
   if (static_cast<int>(c.routing) > 2) return fail(err, len, "routing", "unknown mode");
   if (static_cast<int>(c.schedule) > 1) return fail(err, len, "schedule", "unknown schedule");
   if (static_cast<int>(c.load_balance) > 1) return fail(err, len, "load_balance", "unknown mode");
+  if (static_cast<int>(c.prediction) > 1) return fail(err, len, "prediction", "unknown target");
   return true;
 }
 
@@ -159,6 +160,15 @@ const char* to_string(LoadBalance b) {
   }
   return "?";
 }
+const char* to_string(Prediction p) {
+  switch (p) {
+    case Prediction::kEpsilon:
+      return "epsilon";
+    case Prediction::kV:
+      return "v";
+  }
+  return "?";
+}
 
 bool parse_attention(const char* s, AttentionMode* out) {
   for (auto m : {AttentionMode::kBlock, AttentionMode::kCausal, AttentionMode::kFull})
@@ -172,6 +182,11 @@ bool parse_routing(const char* s, RoutingMode* out) {
 }
 bool parse_load_balance(const char* s, LoadBalance* out) {
   for (auto m : {LoadBalance::kTokens, LoadBalance::kContextAndChunks})
+    if (std::strcmp(s, to_string(m)) == 0) return *out = m, true;
+  return false;
+}
+bool parse_prediction(const char* s, Prediction* out) {
+  for (auto m : {Prediction::kEpsilon, Prediction::kV})
     if (std::strcmp(s, to_string(m)) == 0) return *out = m, true;
   return false;
 }

@@ -119,6 +119,9 @@ ModelConfig config_from_json(const std::string& text) {
     else if (k == "schedule") {
       if (!parse_schedule(get_string(v, k).c_str(), &c.schedule))
         bad(k, "must be squaredcos_cap_v2 or linear");
+    } else if (k == "prediction") {
+      if (!parse_prediction(get_string(v, k).c_str(), &c.prediction))
+        bad(k, "must be epsilon or v");
     } else if (k == "lambda_lb")
       c.lambda_lb = get_float(v, k);
     else if (k == "lambda_inter")
@@ -186,6 +189,8 @@ std::string config_to_json(const ModelConfig& c, int indent) {
   j["train_steps"] = c.train_steps;
   j["infer_steps"] = c.infer_steps;
   j["schedule"] = to_string(c.schedule);
+  // Absent: epsilon, so every earlier config and checkpoint reads and writes as before.
+  if (c.prediction != Prediction::kEpsilon) j["prediction"] = to_string(c.prediction);
   j["lambda_lb"] = c.lambda_lb;
   j["lambda_inter"] = c.lambda_inter;
   j["lambda_intra"] = c.lambda_intra;
@@ -257,6 +262,7 @@ bool same_network(const ModelConfig& a, const ModelConfig& b) {
   x.keep_ratio = a.keep_ratio;
   x.intra_layers_mask = a.intra_layers_mask;
   x.load_balance = a.load_balance;
+  x.prediction = a.prediction;
   return a == x;
 }
 

@@ -30,14 +30,26 @@ void ddim_timesteps(const ModelConfig& cfg, int* out) {
   for (int i = 0; i < cfg.infer_steps; ++i) out[i] = (cfg.infer_steps - 1 - i) * ratio;
 }
 
-void ddim_step(double ab_t, double ab_prev, const float* eps, float* x, int n) {
+void ddim_step(Prediction p, double ab_t, double ab_prev, const float* out, float* x, int n) {
   const double sa = std::sqrt(ab_t), sb = std::sqrt(1.0 - ab_t);
   const double pa = std::sqrt(ab_prev), pb = std::sqrt(1.0 - ab_prev);
+  const bool v = p == Prediction::kV;
   for (int i = 0; i < n; ++i) {
-    double x0 = (static_cast<double>(x[i]) - sb * eps[i]) / sa;
-    x0 = std::clamp(x0, -1.0, 1.0);
-    x[i] = static_cast<float>(pa * x0 + pb * eps[i]);
+    const double xi = x[i], o = out[i];
+    const double eps = v ? sb * xi + sa * o : o;
+    const double x0 = std::clamp(v ? sa * xi - sb * o : (xi - sb * o) / sa, -1.0, 1.0);
+    x[i] = static_cast<float>(pa * x0 + pb * eps);
   }
+}
+
+void prediction_target(Prediction p, double ab, const float* x0, const float* eps, float* out,
+                       int n) {
+  if (p == Prediction::kEpsilon) {
+    std::copy_n(eps, n, out);
+    return;
+  }
+  const double sa = std::sqrt(ab), sb = std::sqrt(1.0 - ab);
+  for (int i = 0; i < n; ++i) out[i] = static_cast<float>(sa * eps[i] - sb * x0[i]);
 }
 
 namespace {

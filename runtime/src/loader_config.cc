@@ -56,6 +56,7 @@ Status read_config(const fb::Config* in, models::ModelConfig* out) {
   c.keep_ratio = in->keep_ratio();
   c.intra_layers_mask = in->intra_layers_mask();
   c.load_balance = static_cast<models::LoadBalance>(in->load_balance());
+  c.prediction = static_cast<models::Prediction>(in->prediction());
 
   // validate() checks relations, not magnitudes; a damaged file can hold sizes whose int
   // products (tokens, dense width) overflow in the tensor list. Bound them first.

@@ -303,7 +303,7 @@ Status Policy::act(const Observation& obs, const Goal& goal, uint64_t seed, ActR
     e.head();
     if (prof) t = exec::lap(prof, ProfOp::kHead, i, -1, static_cast<uint32_t>(H), t);
     const double ab_prev = ts - ratio >= 0 ? b.abar[ts - ratio] : 1.0;
-    models::ddim_step(b.abar[ts], ab_prev, b.diff_eps, b.diff_x, H * A);
+    models::ddim_step(c.prediction, b.abar[ts], ab_prev, b.diff_eps, b.diff_x, H * A);
     if (tr && tr->on_step) tr->on_step(tr->user, i, ts, b.diff_eps, b.diff_x, H, A);
     if (prof) {
       t = exec::lap(prof, ProfOp::kSampler, i, -1, 0, t);

@@ -109,6 +109,26 @@ TEST(ConfigJson, PoolCellsConcatenateCellsIntoFewerTokens) {
   EXPECT_EQ(config_to_json(d, -1).find("pool_cells"), std::string::npos);
 }
 
+TEST(ConfigJson, PredictionIsEpsilonUnlessSaidAndRoundTrips) {
+  const auto d = load_config("tiny");
+  EXPECT_EQ(d.prediction, Prediction::kEpsilon);
+  EXPECT_EQ(config_to_json(d, -1).find("prediction"), std::string::npos);
+  const auto v = config_from_json(R"({"prediction": "v"})");
+  EXPECT_EQ(v.prediction, Prediction::kV);
+  EXPECT_EQ(config_from_json(config_to_json(v, -1)), v);
+  EXPECT_NE(v, d);
+  // The same weights serve either target, so a run may start from the other's checkpoint.
+  ModelConfig w = d;
+  w.prediction = Prediction::kV;
+  EXPECT_TRUE(same_network(d, w));
+  try {
+    config_from_json(R"({"prediction": "x0"})");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("prediction"), std::string::npos) << e.what();
+  }
+}
+
 TEST(ConfigJson, MissingFileNamesBuiltins) {
   try {
     load_config("/nonexistent/x.json");

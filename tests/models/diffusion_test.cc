@@ -39,14 +39,32 @@ TEST(Ddim, RecoversCleanSampleWithTrueNoise) {
   float x[3];
   for (int i = 0; i < 3; ++i)
     x[i] = static_cast<float>(std::sqrt(ab) * x0[i] + std::sqrt(1 - ab) * eps[i]);
-  ddim_step(ab, 1.0, eps, x, 3);
+  ddim_step(Prediction::kEpsilon, ab, 1.0, eps, x, 3);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(x[i], x0[i], 1e-6);
+}
+
+TEST(Ddim, VPredictionRecoversTheCleanSampleAndTheNoise) {
+  // The true v gives the exact x0 and eps, so a step to ab_prev lands on that level's x.
+  const float x0[3] = {0.5f, -0.25f, 0.9f}, eps[3] = {1.0f, -2.0f, 0.3f};
+  const double ab = 0.4, ab_prev = 0.7;
+  float x[3], v[3];
+  for (int i = 0; i < 3; ++i)
+    x[i] = static_cast<float>(std::sqrt(ab) * x0[i] + std::sqrt(1 - ab) * eps[i]);
+  prediction_target(Prediction::kV, ab, x0, eps, v, 3);
+  for (int i = 0; i < 3; ++i)
+    EXPECT_FLOAT_EQ(v[i], static_cast<float>(std::sqrt(ab) * eps[i] - std::sqrt(1 - ab) * x0[i]));
+  ddim_step(Prediction::kV, ab, ab_prev, v, x, 3);
+  for (int i = 0; i < 3; ++i)
+    EXPECT_NEAR(x[i], std::sqrt(ab_prev) * x0[i] + std::sqrt(1 - ab_prev) * eps[i], 1e-6);
+  float e[3];
+  prediction_target(Prediction::kEpsilon, ab, x0, eps, e, 3);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(e[i], eps[i]);
 }
 
 TEST(Ddim, ClipsTheCleanEstimate) {
   const float eps[1] = {0.0f};
   float x[1] = {5.0f};
-  ddim_step(0.5, 1.0, eps, x, 1);
+  ddim_step(Prediction::kEpsilon, 0.5, 1.0, eps, x, 1);
   EXPECT_FLOAT_EQ(x[0], 1.0f);
 }
 

@@ -330,9 +330,14 @@ Outputs run(const models::Checkpoint& ck, const Inputs& in, const Options& opts)
     }
     out.eps.push_back(eps);
     const double ab = abar[s], ab_prev = s - ratio >= 0 ? abar[s - ratio] : 1.0;
+    // docs/model.md §9: the head's output is eps, or v = sqrt(ab) eps - sqrt(1 - ab) x0.
+    const bool v = c.prediction == models::Prediction::kV;
     for (size_t k = 0; k < x.size(); ++k) {
-      const double x0k = std::clamp((x[k] - std::sqrt(1 - ab) * eps[k]) / std::sqrt(ab), -1.0, 1.0);
-      x[k] = std::sqrt(ab_prev) * x0k + std::sqrt(1 - ab_prev) * eps[k];
+      const double o = eps[k];
+      const double e = v ? std::sqrt(1 - ab) * x[k] + std::sqrt(ab) * o : o;
+      const double x0k = v ? std::sqrt(ab) * x[k] - std::sqrt(1 - ab) * o
+                           : (x[k] - std::sqrt(1 - ab) * o) / std::sqrt(ab);
+      x[k] = std::sqrt(ab_prev) * std::clamp(x0k, -1.0, 1.0) + std::sqrt(1 - ab_prev) * e;
     }
   }
   out.actions.resize(x.size());

@@ -26,11 +26,13 @@ struct Case {
   models::RoutingMode routing;
   bool renormalize;
   bool one_token_per_view = false;  // tiny's 2 x 2 cells side by side in one token
+  bool v_prediction = false;        // the head predicts v instead of eps
 };
 
 std::string name_of(const Case& k) {
   return std::string(models::to_string(k.attention)) + "/" + models::to_string(k.routing) +
-         (k.renormalize ? "/renorm" : "") + (k.one_token_per_view ? "/cells" : "");
+         (k.renormalize ? "/renorm" : "") + (k.one_token_per_view ? "/cells" : "") +
+         (k.v_prediction ? "/v" : "");
 }
 
 models::Checkpoint checkpoint_for(const Case& k, uint64_t seed = 3) {
@@ -42,6 +44,7 @@ models::Checkpoint checkpoint_for(const Case& k, uint64_t seed = 3) {
     c.pool_cells = c.tokens_per_view;
     c.tokens_per_view = 1;
   }
+  if (k.v_prediction) c.prediction = models::Prediction::kV;
   models::Checkpoint ck = models::init_checkpoint(c, seed);
   // Non-neutral statistics so normalisation and de-normalisation are part of the comparison.
   ck.at("norm.image_mean") = {0.4f, 0.5f, 0.6f};
@@ -111,6 +114,7 @@ std::vector<Case> all_cases() {
   out.push_back({models::AttentionMode::kBlock, models::RoutingMode::kSkill, true});
   out.push_back({models::AttentionMode::kFull, models::RoutingMode::kNoise, true});
   out.push_back({models::AttentionMode::kBlock, models::RoutingMode::kSkill, false, true});
+  out.push_back({models::AttentionMode::kBlock, models::RoutingMode::kSkill, false, true, true});
   return out;
 }
 

@@ -84,6 +84,7 @@ struct ModelCore<T>::State {
   std::vector<size_t> offset;  // into a flat gradient buffer; SIZE_MAX for statistics
   size_t n_grad = 0;
   std::vector<double> ab;
+  std::vector<float> v_target;  // the batch's v targets when the config predicts v
   std::vector<detail::SampleTape<T>> tapes;
   std::vector<detail::SampleUpstream<T>> up;
   std::vector<detail::Scratch<T>> scratch;
@@ -136,7 +137,19 @@ LossTerms ModelCore<T>::State::losses(const Batch& batch, bool want_grads) {
   std::vector<const Mat<T>*> eps_hat(B);
   for (int i = 0; i < B; ++i) eps_hat[i] = &tapes[i].eps_hat;
   std::vector<Mat<T>> deps_hat;
-  out.diff = diffusion<T>(eps_hat, batch.eps, &deps_hat, &batch.weight);
+  // §10: the head's target is eps, or v for a v-predicting config.
+  const std::vector<float>* target = &batch.eps;
+  if (cfg.prediction != models::Prediction::kEpsilon) {
+    const int HA = cfg.horizon * cfg.action_dim;
+    v_target.resize(batch.eps.size());
+    for (int i = 0; i < B; ++i) {
+      const size_t off = static_cast<size_t>(i) * HA;
+      models::prediction_target(cfg.prediction, ab[batch.t[i]], batch.x0.data() + off,
+                                batch.eps.data() + off, v_target.data() + off, HA);
+    }
+    target = &v_target;
+  }
+  out.diff = diffusion<T>(eps_hat, *target, &deps_hat, &batch.weight);
   for (int i = 0; i < B; ++i) up[i].deps_hat = std::move(deps_hat[i]);
 
   if (cfg.has_moe()) {

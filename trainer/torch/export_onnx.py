@@ -374,9 +374,15 @@ class Exporter:
         sa, sb = co("ddim.sqrt_ab", np.sqrt(ab)), co("ddim.sqrt_1m_ab", np.sqrt(1.0 - ab))
         pa = co("ddim.sqrt_ab_prev", np.sqrt(prev))
         pb = co("ddim.sqrt_1m_ab_prev", np.sqrt(1.0 - prev))
-        x0 = g.op("Clip", [g.op("Div", [g.op("Sub", [xs, g.op("Mul", [eps, sb])]), sa]),
-                           g.const("c.minus_one", -1.0), g.const("c.one", 1.0)])
-        x_prev = g.op("Add", [g.op("Mul", [x0, pa]), g.op("Mul", [eps, pb])])
+        if cfg.prediction == "v":
+            # The head's output is v: eps = sqrt(1-ab) x + sqrt(ab) v, x0 = sqrt(ab) x - sqrt(1-ab) v.
+            noise = g.op("Add", [g.op("Mul", [xs, sb]), g.op("Mul", [eps, sa])])
+            clean = g.op("Sub", [g.op("Mul", [xs, sa]), g.op("Mul", [eps, sb])])
+        else:
+            noise = eps
+            clean = g.op("Div", [g.op("Sub", [xs, g.op("Mul", [eps, sb])]), sa])
+        x0 = g.op("Clip", [clean, g.const("c.minus_one", -1.0), g.const("c.one", 1.0)])
+        x_prev = g.op("Add", [g.op("Mul", [x0, pa]), g.op("Mul", [noise, pb])])
         shape = g.ints("s.chunk", [1, H, A])
         out = {"eps": (g.op("Reshape", [eps, shape]), FLOAT, [1, H, A]),
                "x_prev": (g.op("Reshape", [x_prev, shape]), FLOAT, [1, H, A])}
@@ -491,8 +497,11 @@ def build(model, opset=17, unroll=False):
                      "for t in timesteps: x = denoiser(x_t=x, timestep=[t], context_kv, cond_c"
                      + (", experts, gates" if skill else "") + ").x_prev",
                      "actions = x * action_scale + action_offset"],
-            "x_prev": "x0 = clip((x - sqrt(1-ab) eps) / sqrt(ab), -1, 1); "
-                      "x_prev = sqrt(ab_prev) x0 + sqrt(1-ab_prev) eps",
+            "x_prev": ("x0 = clip(sqrt(ab) x - sqrt(1-ab) v, -1, 1); eps = sqrt(1-ab) x + "
+                       "sqrt(ab) v (the output 'eps' holds the head's v); "
+                       if cfg.prediction == "v" else
+                       "x0 = clip((x - sqrt(1-ab) eps) / sqrt(ab), -1, 1); ")
+                      + "x_prev = sqrt(ab_prev) x0 + sqrt(1-ab_prev) eps",
         },
         "normalization": {
             "images": "uint8 HWC RGB, image index = view * n_frames + frame; "

@@ -62,7 +62,7 @@ def trace_chunk(model, images, proprio, goal, seed, dtype=torch.float32):
                                 "gates": [float(info["gates"][0, e]) for e in order]})
         s = st["t"]
         x = diffusion.ddim_step(float(ab[s]), float(ab[s - ratio]) if s >= ratio else 1.0,
-                                st["eps"].double(), x.to(dtype)).double()
+                                st["eps"].double(), x.to(dtype), cfg.prediction).double()
         steps.append({"step": i, "timestep": s, "eps": flat(st["eps"]), "x": flat(x)})
     experts = [r["experts"] for r in routing if r["step"] in (-1, cfg.infer_steps - 1)]
     return {"model": cfg.name, "seed": seed, "noise": flat(noise), "z_hat": flat(tr["z_hat"]),

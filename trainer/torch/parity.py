@@ -64,7 +64,9 @@ def run(model, batch):
     cfg = model.cfg
     x_t = noisy_actions(cfg, batch["x0"], batch["eps"], batch["t"])
     out = model(batch["images"], batch["proprio"], batch["goal"], x_t, batch["t"])
-    return losses.total_loss(cfg, out, batch["eps"], batch["skill"], batch.get("weight"))
+    ab = torch.from_numpy(diffusion.alphas_cumprod(cfg))[batch["t"]]
+    target = diffusion.prediction_target(cfg, batch["x0"], batch["eps"], ab)
+    return losses.total_loss(cfg, out, target, batch["skill"], batch.get("weight"))
 
 
 def main(argv=None):

@@ -204,8 +204,9 @@ def worker(rank, world, args):
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
                     out = ddp(images, b["proprio"].to(device), b["goal"].to(device), x_t, t)
                 weight = losses.x0_weight(ab, args.x0_weight_cap)
-                total, terms = losses.total_loss(cfg, as_float(out), eps, b["skill"].to(device),
-                                                 weight)
+                target = diffusion.prediction_target(cfg, x0, eps, ab)
+                total, terms = losses.total_loss(cfg, as_float(out), target,
+                                                 b["skill"].to(device), weight)
                 (total / args.accum).backward()
             vals = {"loss": float(total), **{k: float(v) for k, v in terms.items()}}
             sums = vals if sums is None else {k: sums[k] + vals[k] for k in vals}

@@ -181,6 +181,12 @@ class AgainstRuntime(unittest.TestCase):
         cfg, model_path, out = self.prepare("cells", src, 6)
         self.check_chunk(cfg, model_path, out, 8, 5)
 
+    def test_a_v_predicting_head_matches_the_runtime(self):
+        src = common.write_config(common.variant("tiny", "block", "skill", prediction="v"),
+                                  os.path.join(self.tmp.name, "vpred.json"))
+        cfg, model_path, out = self.prepare("vpred", src, 11)
+        self.check_chunk(cfg, model_path, out, 12, 13)
+
     def test_an_expert_no_row_chooses(self):
         cfg, model_path, out = self.prepare("starved", "tiny", 5, starve=3)
         self.check_chunk(cfg, model_path, out, 7, 8)

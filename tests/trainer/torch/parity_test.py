@@ -32,6 +32,7 @@ REL = 1e-4
 VARIANTS = [("block", "skill", {}), ("causal", "skill", {}), ("full", "skill", {}),
             ("block", "noise", {}), ("causal", "dense", {}), ("full", "noise", {}),
             ("block", "skill", {"tokens_per_view": 1, "pool_cells": 4}),
+            ("block", "skill", {"prediction": "v"}),
             ("block", "skill", {"load_balance": "context_and_chunks"})]
 PARITY_PY = os.path.join(common.TORCH_DIR, "parity.py")
 

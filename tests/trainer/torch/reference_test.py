@@ -134,6 +134,7 @@ class Config(unittest.TestCase):
                               ({"d_model": 63}, ["n_heads"]),
                               ({"top_k": 5}, ["top_k"]),
                               ({"attention": "sparse"}, ["attention"]),
+                              ({"prediction": "x0"}, ["prediction", "epsilon or v"]),
                               ({"d_model": 64.0}, ["d_model", "integer"]),
                               ({"renormalize_gates": 1}, ["renormalize_gates"]),
                               ({"intra_layers": [2]}, ["intra_layers"]),
@@ -145,6 +146,12 @@ class Config(unittest.TestCase):
                 config.from_dict(dict(good, **change))
             for w in words:
                 self.assertIn(w, str(cm.exception))
+
+    def test_prediction_is_written_only_when_v(self):
+        self.assertNotIn("prediction", config.load("tiny").to_dict())
+        v = config.from_dict(dict(config.load("tiny").to_dict(), prediction="v"))
+        self.assertEqual(v.to_dict()["prediction"], "v")
+        self.assertEqual(config.from_dict(v.to_dict()), v)
 
     def test_builtin_parameter_counts(self):
         # The paper config is the LIBERO-scale model: about 400M parameters.

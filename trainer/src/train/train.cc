@@ -155,13 +155,14 @@ TrainSummary train(const TrainOptions& o) {
     if (stats == "checkpoint" && o.init_from.empty())
       throw std::invalid_argument("train: --stats checkpoint needs --init-from");
     if (!o.init_from.empty()) {
-      // Fine-tuning may change the loss settings and n_exec, never the network.
+      // Fine-tuning may change the loss settings, the prediction target and n_exec, never the
+      // network.
       models::Checkpoint init = models::read_checkpoint(o.init_from);
       if (!models::same_network(init.config, cfg)) {
         throw std::invalid_argument("train: --init-from " + o.init_from + " holds a '" +
                                     init.config.name +
                                     "' network that differs from --config's beyond the loss "
-                                    "settings and n_exec (docs/data.md)");
+                                    "settings, prediction and n_exec (docs/data.md)");
       }
       st.params = std::move(init.tensors);
       std::fprintf(stderr, "train: initialised from %s\n", o.init_from.c_str());

@@ -14,6 +14,7 @@ ATTENTION = ("block", "causal", "full")
 ROUTING = ("skill", "noise", "dense")
 SCHEDULES = ("squaredcos_cap_v2", "linear")
 LOAD_BALANCE = ("tokens", "context_and_chunks")
+PREDICTION = ("epsilon", "v")
 
 
 class ConfigError(ValueError):
@@ -55,6 +56,7 @@ class ModelConfig:
     train_steps: int = 100
     infer_steps: int = 10
     schedule: str = "squaredcos_cap_v2"
+    prediction: str = "epsilon"  # the head's target: "epsilon" or "v" (docs/model.md §9)
     lambda_lb: float = _f32(0.01)
     lambda_inter: float = _f32(0.1)
     lambda_intra: float = _f32(0.1)
@@ -125,6 +127,8 @@ class ModelConfig:
         d["cnn_channels"] = list(self.cnn_channels)
         if not self.pool_cells:
             del d["pool_cells"]  # as the C++ writer: absent means a token per cell
+        if self.prediction == "epsilon":
+            del d["prediction"]  # as the C++ writer: absent means eps
         d["intra_layers"] = "all" if self.intra_layers == "all" else list(self.intra_layers)
         return d
 
@@ -181,14 +185,16 @@ def from_dict(j):
             if not isinstance(v, bool):
                 _bad(k, "must be true or false")
             c.renormalize_gates = v
-        elif k in ("attention", "routing", "schedule", "load_balance"):
+        elif k in ("attention", "routing", "schedule", "load_balance", "prediction"):
             if not isinstance(v, str):
                 _bad(k, "must be a string")
             allowed = {"attention": ATTENTION, "routing": ROUTING, "schedule": SCHEDULES,
-                       "load_balance": LOAD_BALANCE}[k]
+                       "load_balance": LOAD_BALANCE, "prediction": PREDICTION}[k]
             if v not in allowed:
                 if k == "schedule":
                     _bad(k, "must be squaredcos_cap_v2 or linear")
+                if k == "prediction":
+                    _bad(k, "must be epsilon or v")
                 _bad(k, "must be one of " + ", ".join(allowed))
             setattr(c, k, v)
         elif k == "cnn_channels":
@@ -290,6 +296,8 @@ def validate(c):
         fail("schedule", "unknown schedule")
     if c.load_balance not in LOAD_BALANCE:
         fail("load_balance", "unknown mode")
+    if c.prediction not in PREDICTION:
+        fail("prediction", "unknown target")
     return c
 
 

@@ -36,13 +36,34 @@ def ddim_timesteps(cfg):
     return [(cfg.infer_steps - 1 - i) * ratio for i in range(cfg.infer_steps)]
 
 
-def ddim_step(ab_t, ab_prev, eps, x):
-    """One DDIM step (eta = 0), computed in double and rounded to x's dtype."""
+def ddim_step(ab_t, ab_prev, out, x, prediction="epsilon"):
+    """One DDIM step (eta = 0) from the head's output (eps or v), in double, rounded to x's
+    dtype; eps is not recomputed after the clean estimate is clipped."""
     sa, sb = math.sqrt(ab_t), math.sqrt(1.0 - ab_t)
     pa, pb = math.sqrt(ab_prev), math.sqrt(1.0 - ab_prev)
-    e = eps.double()
-    x0 = ((x.double() - sb * e) / sa).clamp(-1.0, 1.0)
-    return (pa * x0 + pb * e).to(x.dtype)
+    o, xd = out.double(), x.double()
+    if prediction == "v":
+        e, x0 = sb * xd + sa * o, sa * xd - sb * o
+    else:
+        e, x0 = o, (xd - sb * o) / sa
+    return (pa * x0.clamp(-1.0, 1.0) + pb * e).to(x.dtype)
+
+
+def clean_estimate(ab, out, x, prediction="epsilon"):
+    """x0_hat implied by the head's output at a noise level abar = ab (a scalar or a tensor
+    broadcasting against x), unclipped."""
+    if prediction == "v":
+        return ab.sqrt() * x - (1 - ab).sqrt() * out
+    return (x - (1 - ab).sqrt() * out) / ab.sqrt()
+
+
+def prediction_target(cfg, x0, eps, ab):
+    """The head's training target: eps, or v = sqrt(ab) eps - sqrt(1 - ab) x0 with ab [B] in
+    float64 (computed in double and rounded to float, as models::prediction_target)."""
+    if cfg.prediction != "v":
+        return eps
+    a = ab.double().reshape(-1, *([1] * (eps.dim() - 1)))
+    return (a.sqrt() * eps.double() - (1 - a).sqrt() * x0.double()).to(eps.dtype)
 
 
 def step_sinusoid(step, dim):

@@ -414,7 +414,7 @@ class SMoDP(nn.Module):
             if trace is not None:
                 trace["steps"].append({"t": s, "eps": eps, "layers": layer_info})
             ab_prev = ab[s - ratio] if s - ratio >= 0 else 1.0
-            x_s = diffusion.ddim_step(float(ab[s]), float(ab_prev), eps, x_s)
+            x_s = diffusion.ddim_step(float(ab[s]), float(ab_prev), eps, x_s, cfg.prediction)
         return x_s
 
     def _context_moe(self, layer, x):

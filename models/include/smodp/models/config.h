@@ -26,6 +26,10 @@ enum class NoiseSchedule : uint8_t { kSquaredCosCapV2 = 0, kLinear = 1 };
 // Which routing decisions L_lb balances (docs/model.md §10): every token's together, or the
 // context tokens and the action chunks' rows each on their own.
 enum class LoadBalance : uint8_t { kTokens = 0, kContextAndChunks = 1 };
+// What the denoiser's head predicts (docs/model.md §8-§9): the noise eps, or
+// v = sqrt(abar) eps - sqrt(1 - abar) x0, whose error weighs the clean chunk's error as much as
+// the noise's at every step.
+enum class Prediction : uint8_t { kEpsilon = 0, kV = 1 };
 
 struct ModelConfig {
   char name[kNameLen] = "unnamed";
@@ -69,6 +73,7 @@ struct ModelConfig {
   int train_steps = 100;  // S_train
   int infer_steps = 10;   // S (DDIM)
   NoiseSchedule schedule = NoiseSchedule::kSquaredCosCapV2;
+  Prediction prediction = Prediction::kEpsilon;
 
   // Training loss (docs/model.md §10): L_diff + lb*L_lb + inter*InterCL + intra*IntraCL.
   float lambda_lb = 0.01f;
@@ -106,9 +111,11 @@ const char* to_string(AttentionMode m);
 const char* to_string(RoutingMode m);
 const char* to_string(NoiseSchedule s);
 const char* to_string(LoadBalance b);
+const char* to_string(Prediction p);
 bool parse_attention(const char* s, AttentionMode* out);
 bool parse_routing(const char* s, RoutingMode* out);
 bool parse_schedule(const char* s, NoiseSchedule* out);
 bool parse_load_balance(const char* s, LoadBalance* out);
+bool parse_prediction(const char* s, Prediction* out);
 
 }  // namespace smodp::models

@@ -30,9 +30,10 @@ bool operator==(const ModelConfig& a, const ModelConfig& b);
 inline bool operator!=(const ModelConfig& a, const ModelConfig& b) {
   return !(a == b);
 }
-// True if a and b describe the same network and inference: they may differ only in the name,
-// n_exec and the training-loss settings (lambda_*, contrastive_temperature, keep_ratio,
-// intra_layers, load_balance), so b's training can continue from a's weights.
+// True if a and b describe the same network: they may differ only in the name, n_exec, the
+// training-loss settings (lambda_*, contrastive_temperature, keep_ratio, intra_layers,
+// load_balance) and the prediction target (the same weights, read as eps or v), so b's
+// training can continue from a's weights.
 bool same_network(const ModelConfig& a, const ModelConfig& b);
 
 }  // namespace smodp::models

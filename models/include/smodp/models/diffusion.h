@@ -17,11 +17,17 @@ void alphas_cumprod(const ModelConfig& cfg, double* out);
 // `out` holds cfg.infer_steps ints.
 void ddim_timesteps(const ModelConfig& cfg, int* out);
 
-// One deterministic DDIM step (eta = 0), in place on x[n]:
-//   x0 = clip((x - sqrt(1 - ab_t) eps) / sqrt(ab_t), -1, 1)
-//   x  = sqrt(ab_prev) x0 + sqrt(1 - ab_prev) eps
-// ab_prev = 1 for the last step. eps is the model output, not recomputed after clipping.
-void ddim_step(double ab_t, double ab_prev, const float* eps, float* x, int n);
+// One deterministic DDIM step (eta = 0), in place on x[n], from the model output out[n]:
+//   epsilon: eps = out,                          x0 = (x - sqrt(1 - ab_t) eps) / sqrt(ab_t)
+//   v:       eps = sqrt(1 - ab_t) x + sqrt(ab_t) out, x0 = sqrt(ab_t) x - sqrt(1 - ab_t) out
+//   x0 = clip(x0, -1, 1);  x = sqrt(ab_prev) x0 + sqrt(1 - ab_prev) eps
+// ab_prev = 1 for the last step. eps is not recomputed after clipping.
+void ddim_step(Prediction p, double ab_t, double ab_prev, const float* out, float* x, int n);
+
+// The head's training target for one sample (docs/model.md §9-§10): eps itself, or
+// v = sqrt(ab) eps - sqrt(1 - ab) x0, each value computed in double and rounded to float.
+void prediction_target(Prediction p, double ab, const float* x0, const float* eps, float* out,
+                       int n);
 
 // Sinusoidal embedding of a diffusion step: out[j] = sin(s f_j), out[half + j] = cos(s f_j),
 // f_j = exp(-ln(10000) j / half), half = dim / 2.
