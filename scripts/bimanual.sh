@@ -14,7 +14,8 @@
 #              EPISODES (10 per task), N_EXEC (actions executed per chunk; 4),
 #              TOKENS_PER_VIEW (vision tokens per camera, a square; 0 = the config's own),
 #              POOL_CELLS (pooled cells per camera, side by side in its tokens; 0 = a token
-#              per cell; docs/model.md §2),
+#              per cell; docs/model.md §2), PREDICTION (the head's target: epsilon, the
+#              config's own, or v; docs/model.md §9),
 #              PROPRIO_DROPOUT (share of training samples without proprio; 0),
 #              AUGMENT (1: random-shift augmentation; 0: none), X0_WEIGHT_CAP (1: the plain
 #              eps loss; docs/model.md §10), FIRST_SKILL_REPEAT (1; docs/data.md),
@@ -36,6 +37,7 @@ EPISODES=${EPISODES:-10}
 N_EXEC=${N_EXEC:-4}
 TOKENS_PER_VIEW=${TOKENS_PER_VIEW:-0}
 POOL_CELLS=${POOL_CELLS:-0}
+PREDICTION=${PREDICTION:-epsilon}
 PROPRIO_DROPOUT=${PROPRIO_DROPOUT:-0}
 AUGMENT=${AUGMENT:-1}
 X0_WEIGHT_CAP=${X0_WEIGHT_CAP:-1}
@@ -55,15 +57,17 @@ fi
 # aloha_edge with the load-balancing term chosen here (docs/model.md).
 cfg=$OUT/aloha_edge_lb.json
 /usr/bin/python3 - models/configs/aloha_edge.json "$cfg" "$LOAD_BALANCE" "$LAMBDA_LB" \
-  "$TOKENS_PER_VIEW" "$POOL_CELLS" <<'EOF'
+  "$TOKENS_PER_VIEW" "$POOL_CELLS" "$PREDICTION" <<'EOF'
 import json, sys
-src, dst, load_balance, lambda_lb, tokens_per_view, pool_cells = sys.argv[1:]
+src, dst, load_balance, lambda_lb, tokens_per_view, pool_cells, prediction = sys.argv[1:]
 c = json.load(open(src))
 c.update(name="aloha_edge_lb", load_balance=load_balance, lambda_lb=float(lambda_lb))
 if int(tokens_per_view) > 0:
     c.update(tokens_per_view=int(tokens_per_view))
 if int(pool_cells) > 0:
     c.update(pool_cells=int(pool_cells))
+if prediction != "epsilon":
+    c.update(prediction=prediction)
 json.dump(c, open(dst, "w"), indent=2)
 EOF
 

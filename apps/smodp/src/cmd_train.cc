@@ -69,7 +69,8 @@ int run_train(int argc, char** argv) {
   app.add_option("--x0-weight-cap", o.x0_weight_cap,
                  "weigh each sample's diffusion loss by (1 - abar_t) / abar_t, clamped to "
                  "[1, C], so that high-noise steps, where the chunk must come from the "
-                 "observation, count as errors of the chunk itself (1: the plain eps loss)")
+                 "observation, count as errors of the chunk itself (1: unweighted; a config "
+                 "with \"prediction\": \"v\" prices the chunk at every step without it)")
       ->check(CLI::Range(1.0, 1e6))
       ->capture_default_str();
   app.add_option("--first-skill-repeat", o.first_skill_repeat,
