@@ -62,18 +62,18 @@ int run_train(int argc, char** argv) {
   app.add_option("--threads", o.threads, "worker threads")->capture_default_str();
   app.add_option("--time-limit", o.time_limit_s, "stop and save after SEC seconds (0: none)");
   app.add_flag("--no-augment", no_augment, "no random-shift augmentation");
-  app.add_option("--proprio-dropout", o.proprio_dropout,
+  app.add_option("--proprio-dropout", o.sampling.proprio_dropout,
                  "share of samples (0-1) whose proprio is replaced by its mean, so that a "
                  "policy must read the cameras instead of extrapolating the measured joints")
       ->check(CLI::Range(0.0, 1.0));
-  app.add_option("--x0-weight-cap", o.x0_weight_cap,
+  app.add_option("--x0-weight-cap", o.sampling.x0_weight_cap,
                  "weigh each sample's diffusion loss by (1 - abar_t) / abar_t, clamped to "
                  "[1, C], so that high-noise steps, where the chunk must come from the "
                  "observation, count as errors of the chunk itself (1: unweighted; a config "
                  "with \"prediction\": \"v\" prices the chunk at every step without it)")
       ->check(CLI::Range(1.0, 1e6))
       ->capture_default_str();
-  app.add_option("--first-skill-repeat", o.first_skill_repeat,
+  app.add_option("--first-skill-repeat", o.sampling.first_skill_repeat,
                  "put each step of every demo's first skill segment (its approach, where the "
                  "initial state seen by the cameras decides the motion) K times into each epoch")
       ->check(CLI::Range(1, 100))
@@ -113,7 +113,7 @@ int run_train(int argc, char** argv) {
     return 2;
   }
   o.export_ema = !no_ema;
-  o.augment = !no_augment;
+  o.sampling.augment = !no_augment;
   o.progress = !quiet;
   try {
     const auto r = trainer::train(o);

@@ -212,27 +212,24 @@ Sampler::Sampler(const TrainingSet& set, const models::ModelConfig& cfg, const N
       seed_(seed),
       augment_(options.augment),
       proprio_dropout_(options.proprio_dropout) {
-  const double proprio_dropout = options.proprio_dropout;
-  const double x0_weight_cap = options.x0_weight_cap;
-  const int first_skill_repeat = options.first_skill_repeat;
-  if (!(proprio_dropout >= 0 && proprio_dropout <= 1))
-    throw DataError("proprio dropout must be in [0, 1], got " + std::to_string(proprio_dropout));
-  if (!(x0_weight_cap >= 1 && std::isfinite(x0_weight_cap)))
-    throw DataError("the x0 weight cap must be a finite number >= 1, got " +
-                    std::to_string(x0_weight_cap));
-  if (x0_weight_cap > 1) {
+  const double cap = options.x0_weight_cap;
+  if (!(proprio_dropout_ >= 0 && proprio_dropout_ <= 1))
+    throw DataError("proprio dropout must be in [0, 1], got " + std::to_string(proprio_dropout_));
+  if (!(cap >= 1 && std::isfinite(cap)))
+    throw DataError("the x0 weight cap must be a finite number >= 1, got " + std::to_string(cap));
+  if (cap > 1) {
     std::vector<double> ab(cfg.train_steps);
     models::alphas_cumprod(cfg, ab.data());
     for (double a : ab)
-      step_weight_.push_back(static_cast<float>(std::clamp((1 - a) / a, 1.0, x0_weight_cap)));
+      step_weight_.push_back(static_cast<float>(std::clamp((1 - a) / a, 1.0, cap)));
   }
-  if (first_skill_repeat < 1)
-    throw DataError("the first skill segment's repeat must be >= 1, got " +
-                    std::to_string(first_skill_repeat));
+  const int repeat = options.first_skill_repeat;
+  if (repeat < 1)
+    throw DataError("the first skill segment's repeat must be >= 1, got " + std::to_string(repeat));
   for (int d = 0; d < static_cast<int>(set.demos.size()); ++d) {
     for (int t = 0; t < set.demos[d].length; ++t) items_.emplace_back(d, t);
     const std::vector<int>& label = set.step_label[d];
-    for (int k = 1; k < first_skill_repeat; ++k)
+    for (int k = 1; k < repeat; ++k)
       for (int t = 0; t < set.demos[d].length && label[t] == label[0]; ++t)
         items_.emplace_back(d, t);
   }

@@ -202,12 +202,7 @@ TrainSummary train(const TrainOptions& o) {
   sched.warmup = o.warmup >= 0 ? o.warmup : std::min<int64_t>(500, o.steps / 10);
   sched.total = o.steps;
 
-  SamplerOptions so;
-  so.augment = o.augment;
-  so.proprio_dropout = o.proprio_dropout;
-  so.x0_weight_cap = o.x0_weight_cap;
-  so.first_skill_repeat = o.first_skill_repeat;
-  Sampler sampler(set, cfg, read_stats(st.params), o.seed, so);
+  Sampler sampler(set, cfg, read_stats(st.params), o.seed, o.sampling);
   TrainModel model(cfg);
   LossLog log((fs::path(o.out_dir) / "losses.csv").string(), o.resume, st.step);
   const std::string png = (fs::path(o.out_dir) / "loss_curve.png").string();

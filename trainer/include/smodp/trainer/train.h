@@ -11,6 +11,7 @@
 #include "smodp/trainer/data.h"
 #include "smodp/trainer/model.h"
 #include "smodp/trainer/optim.h"
+#include "smodp/trainer/sampler.h"
 
 namespace smodp::trainer {
 
@@ -40,11 +41,8 @@ struct TrainOptions {
   int64_t save_every = 1000;  // <= 0: only at the end
   int threads = 2;
   double time_limit_s = 0;  // > 0: stop (and save) after this many seconds
-  bool augment = true;
-  double proprio_dropout = 0;  // share of samples trained without proprio (Sampler)
-  double x0_weight_cap = 1;    // > 1: L_diff weighted by clamp((1-abar)/abar, 1, cap) (Sampler)
-  int first_skill_repeat = 1;  // each demo's first skill segment K times per epoch (Sampler)
-  bool progress = true;        // progress bar on stderr
+  SamplerOptions sampling;  // augmentation, proprio dropout, loss weights, repeats (sampler.h)
+  bool progress = true;     // progress bar on stderr
   DataOptions data_options;
   double end_tolerance_s = kDefaultEndToleranceS;
 };
