@@ -20,8 +20,9 @@ struct TraceSink {
   // the denoising step index.
   void (*on_routing)(void* user, int step, int layer, const float* logits, int n_experts,
                      const int32_t* experts, const float* gates, int top_k) = nullptr;
-  // The model output eps_hat at denoising step `step` (diffusion timestep `timestep`) and
-  // the sample after that step's DDIM update, both horizon x action_dim.
+  // The model output at denoising step `step` (diffusion timestep `timestep`; eps_hat, or v_hat
+  // for a config with prediction v) and the sample after that step's DDIM update, both
+  // horizon x action_dim.
   void (*on_step)(void* user, int step, int timestep, const float* eps, const float* x, int horizon,
                   int action_dim) = nullptr;
 };
