@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <set>
+#include <string>
 
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
@@ -57,6 +59,20 @@ TEST(AdamW, MatchesHandComputedSteps) {
   EXPECT_EQ(opt.steps(), 2);
 }
 
+// The tensors one step of `opt` changes, from smodp init's weights and a uniform gradient.
+std::set<std::string> moved_by_one_step(const models::ModelConfig& cfg, AdamW* opt) {
+  TensorMap p = models::init_checkpoint(cfg, 3).tensors;
+  const TensorMap p0 = p;
+  TensorMap g = zeros_like(p);
+  for (auto& [k, v] : g)
+    for (auto& x : v) x = 0.1f;
+  opt->step(&p, g, 0.01);
+  std::set<std::string> moved;
+  for (const auto& [name, v] : p)
+    if (v != p0.at(name)) moved.insert(name);
+  return moved;
+}
+
 TEST(AdamW, FreezeExpertsTrainsOnlySkillPredictorAndRouters) {
   const auto cfg = models::load_config("tiny");
   AdamW all(cfg, FreezeMode::kNone, {});
@@ -73,16 +89,9 @@ TEST(AdamW, FreezeExpertsTrainsOnlySkillPredictorAndRouters) {
   for (const auto& n : few.trainable())
     EXPECT_TRUE(n.rfind("skill.", 0) == 0 || n.find(".router.") != std::string::npos) << n;
 
-  TensorMap p = models::init_checkpoint(cfg, 3).tensors;
-  const TensorMap p0 = p;
-  TensorMap g = zeros_like(p);
-  for (auto& [k, v] : g)
-    for (auto& x : v) x = 0.1f;
-  few.step(&p, g, 0.01);
-  for (const auto& s : models::tensor_list(cfg)) {
-    const bool moved = p[s.name] != p0.at(s.name);
-    EXPECT_EQ(moved, is_trainable(s, FreezeMode::kExperts)) << s.name;
-  }
+  const std::set<std::string> moved = moved_by_one_step(cfg, &few);
+  for (const auto& s : models::tensor_list(cfg))
+    EXPECT_EQ(moved.count(s.name) > 0, is_trainable(s, FreezeMode::kExperts)) << s.name;
   FreezeMode m;
   EXPECT_TRUE(parse_freeze("experts", &m));
   EXPECT_EQ(m, FreezeMode::kExperts);
@@ -96,15 +105,10 @@ TEST(AdamW, FreezeExpertsTrainsOnlySkillPredictorAndRouters) {
 TEST(AdamW, FreezeVisionKeepsEveryEncoderTensorAndTrainsTheRest) {
   const auto cfg = models::load_config("tiny");
   AdamW opt(cfg, FreezeMode::kVision, {});
-  TensorMap p = models::init_checkpoint(cfg, 3).tensors;
-  const TensorMap p0 = p;
-  TensorMap g = zeros_like(p);
-  for (auto& [k, v] : g)
-    for (auto& x : v) x = 0.1f;
-  opt.step(&p, g, 0.01);
+  const std::set<std::string> moved_names = moved_by_one_step(cfg, &opt);
   int64_t frozen = 0;
   for (const auto& s : models::tensor_list(cfg)) {
-    const bool moved = p[s.name] != p0.at(s.name);
+    const bool moved = moved_names.count(s.name) > 0;
     const bool vision = std::string(s.name).rfind("vision.", 0) == 0;
     const bool statistic = s.role == models::TensorRole::kStatistic;
     EXPECT_EQ(moved, !vision && !statistic) << s.name;
