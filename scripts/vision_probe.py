@@ -89,6 +89,11 @@ def main():
     ap.add_argument("--save", help="write the policy with the probed encoder to this checkpoint")
     ap.add_argument("--init-seed", type=int, default=0,
                     help="without --checkpoint: the seed of the fresh policy's weights")
+    ap.add_argument("--init", choices=["smodp", "torch"], default="smodp",
+                    help="without --checkpoint: start from smodp init's weights (what --save "
+                         "should hand to smodp train) or from the PyTorch modules' default "
+                         "initialisation (how the probe tables in docs/results.md before "
+                         "'Predicting v' were made)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -99,8 +104,9 @@ def main():
     else:
         cfg = config.load(a.config)
         m = model.SMoDP(cfg)
-        m.load_tensors({k: torch.from_numpy(v) for k, v in
-                        checkpoint.init_tensors(cfg, a.init_seed).items()})
+        if a.init == "smodp":
+            m.load_tensors({k: torch.from_numpy(v) for k, v in
+                            checkpoint.init_tensors(cfg, a.init_seed).items()})
     images, y, episode = load(a.data, a.starts, a.ahead)
     if images.shape[1] != cfg.n_views or images.shape[2] != cfg.image_size:
         sys.exit(f"the episodes' {images.shape[1]} views of {images.shape[2]} px do not fit "
