@@ -108,6 +108,8 @@ class FakeRobot {
     int heartbeats = 0, diagnostics = 0;
     size_t longest_text = 0;  // the longest text field of any heartbeat or diagnostics
     std::string last_rejection, malformed_images, malformed_joint_states, unknown_tasks;
+    // The node's own stamps: a rate judged by them does not depend on delivery delays.
+    std::vector<int64_t> heartbeat_stamps_ns, diagnostics_stamps_ns;
   };
   Published count_published(double seconds);
   void drain_status();  // drops every heartbeat and diagnostics received so far

@@ -1,6 +1,7 @@
 // `smodp node` as a separate process, driven by a fake robot in this one.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <fstream>
@@ -13,6 +14,17 @@
 
 namespace smodp::test {
 namespace {
+
+// Regular publications are a period apart, so stamps spanning S seconds hold at most
+// S / period + 1 of them, and with one early publication allowed after each regular one, twice
+// that plus one (an early one of the period before the first). One period of slack more: a
+// stamp is taken a moment after the decision to publish, which may move it across a period.
+int most_in_span(const std::vector<int64_t>& stamps_ns, double period_s, int per_period) {
+  if (stamps_ns.empty()) return 0;
+  const auto [lo, hi] = std::minmax_element(stamps_ns.begin(), stamps_ns.end());
+  const double span_s = (*hi - *lo) * 1e-9;
+  return per_period * (static_cast<int>(span_s / period_s) + 2) + 1;
+}
 
 constexpr int kSize = 64;  // the tiny model's image size
 const char* kTask = "put the red cube on the blue plate";
@@ -258,9 +270,9 @@ TEST_F(NodeTest, BurstOfBadInputIsCountedAtTheConfiguredRatesWithBoundedText) {
       sent, kSeconds, pub.heartbeats, pub.diagnostics, pub.longest_text,
       pub.malformed_images.c_str());
   ASSERT_GT(sent, 1000);
-  // The configured rates, with one period of slack at each end of the window.
-  EXPECT_LE(pub.heartbeats, 20 * kSeconds + 2);
-  EXPECT_LE(pub.diagnostics, 10 * kSeconds + 2);
+  // The configured rates, judged on the node's stamps (delivery may be late under load).
+  EXPECT_LE(pub.heartbeats, most_in_span(pub.heartbeat_stamps_ns, 1.0 / 20, 1));
+  EXPECT_LE(pub.diagnostics, most_in_span(pub.diagnostics_stamps_ns, 1.0 / 10, 1));
   // ... and it kept publishing through the burst (lenient: a loaded machine may be late).
   EXPECT_GE(pub.heartbeats, 10);
   EXPECT_GE(pub.diagnostics, 5);
@@ -294,8 +306,10 @@ TEST_F(NodeTest, TaskChangesPublishEarlyAtMostOncePerPeriod) {
   counter.join();
   std::printf("task flipping for %.1f s: %d heartbeats, %d diagnostics\n", kSeconds, pub.heartbeats,
               pub.diagnostics);
-  EXPECT_LE(pub.heartbeats, 2 * 20 * kSeconds + 2);
-  EXPECT_LE(pub.diagnostics, 2 * 10 * kSeconds + 2);
+  // Judged on the node's stamps: samples delayed in delivery (a slow, instrumented build) fall
+  // into the receiving window late and would count twice against the window's rate.
+  EXPECT_LE(pub.heartbeats, most_in_span(pub.heartbeat_stamps_ns, 1.0 / 20, 2));
+  EXPECT_LE(pub.diagnostics, most_in_span(pub.diagnostics_stamps_ns, 1.0 / 10, 2));
   EXPECT_GE(pub.heartbeats, 10);
 }
 
