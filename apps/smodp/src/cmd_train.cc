@@ -18,7 +18,7 @@ int run_train(int, char**) {
 
 int run_train(int argc, char** argv) {
   CLI::App app{
-      "Train an SMoDP policy from LIBERO-layout HDF5 demonstrations and skill "
+      "Train an SMoDP policy from HDF5 demonstrations (LIBERO or ALOHA layout) and skill "
       "annotations (docs/data.md). Writes OUT/model.safetensors (for smodp convert), "
       "the resumable OUT/checkpoint.safetensors + OUT/optimizer.safetensors, "
       "OUT/losses.csv and OUT/loss_curve.png.",
