@@ -14,6 +14,12 @@ first prints how much that encoder's vision tokens differ between the episodes (
 episodes relative to the tokens' mean norm, per camera): a policy cannot act on what its
 tokens do not carry.
 
+With --places the encoder is not trained: its tokens (of --checkpoint's policy, or of a fresh
+one) are fitted by ridge regression, in closed form, to where each of the red, green and blue
+cubes stands at the first step (its place in the row, -1, 0 or +1, from the centroid of its
+colour in cam_high), and the held-out R^2 per cube is printed. No instruction is involved: it
+says whether the tokens a policy reads tell the cubes apart.
+
 With --save the probed encoder is written back into the whole policy (the --checkpoint's, or
 a fresh one of --config with `smodp init`'s weights) as a checkpoint that
 `smodp train --init-from` starts from: the encoder arrives already reading the place, and
@@ -22,6 +28,7 @@ a fresh one of --config with `smodp init`'s weights) as a checkpoint that
     scripts/vision_probe.py --data out/bi2/data --config models/configs/aloha_edge.json
     scripts/vision_probe.py --data out/bi2/data --checkpoint out/bi2/train/model.safetensors
     scripts/vision_probe.py --data out/bi2/data --config cfg.json --save init.safetensors
+    scripts/vision_probe.py --data out/hand_overs --checkpoint run/model.safetensors --places
 """
 import argparse
 import glob
@@ -56,6 +63,65 @@ def load(data, starts, ahead):
         print(f"\rloading {i + 1}/{len(files)} episodes", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     return np.array(images), np.array(targets, dtype=np.float32), np.array(episode)
+
+
+CUBES = ("red", "green", "blue")
+
+
+def cube_places(top):
+    """Each cube's place in the row of three (-1, 0, +1) from its colour's centroid in cam_high."""
+    r, g, b = (top[..., c].astype(int) for c in range(3))
+    masks = {"red": (r > g + 60) & (r > b + 60), "green": (g > r + 60) & (g > b + 60),
+             "blue": (b > r + 60) & (b > g + 60)}
+    rows = {}
+    for c, m in masks.items():
+        if not m.any():
+            return None
+        rows[c] = np.nonzero(m)[0].mean()
+    order = sorted(CUBES, key=lambda c: rows[c])
+    return [order.index(c) - 1.0 for c in CUBES]
+
+
+def place_targets(data, starts):
+    """Images of the first `starts` steps and each cube's place, for the three-cube episodes."""
+    images, targets, episode = [], [], []
+    for i, fn in enumerate(sorted(glob.glob(os.path.join(data, "*", "*.hdf5")))):
+        with h5py.File(fn, "r") as f:
+            places = cube_places(f["observations/images/cam_high"][0])
+            if places is None:
+                continue  # not a scene of three cubes
+            for t in range(starts):
+                images.append(np.stack([f["observations/images/" + v][t] for v in VIEWS]))
+                targets.append(places)
+                episode.append(i)
+    if not images:
+        sys.exit(f"no episode of {data} shows the red, green and blue cubes in cam_high")
+    return np.array(images), np.array(targets, dtype=np.float64), np.array(episode)
+
+
+def probe_places(m, data, starts, ridge, fresh):
+    images, y, episode = place_targets(data, starts)
+    x = torch.from_numpy(images).float()
+    if fresh:  # a fresh policy's normalisation, as `smodp train --stats data` would set it
+        m.norm.image_mean.copy_(x.mean((0, 1, 2, 3)) / 255.0)
+        m.norm.image_std.copy_(x.std((0, 1, 2, 3)) / 255.0)
+    with torch.no_grad():
+        tok = torch.cat([m.encode_images(x[i:i + 64]).flatten(1) for i in range(0, len(x), 64)])
+    z = tok.double().numpy()
+    test = episode % 5 == 0
+    mu, sd = z[~test].mean(0), z[~test].std(0) + 1e-8
+    z = (z - mu) / sd
+    a, b = z[~test], z[test]
+    ym = y[~test].mean(0)
+    w = np.linalg.solve(a.T @ a + ridge * np.eye(a.shape[1]), a.T @ (y[~test] - ym))
+    p = b @ w + ym
+    n_ep = len(np.unique(episode))
+    print(f"{n_ep} episodes ({int(test.sum())} held-out observations), {z.shape[1]} token values, "
+          f"ridge {ridge}")
+    print(f"{'cube':6} {'held-out R^2':>13}")
+    for j, c in enumerate(CUBES):
+        r2 = 1 - ((p[:, j] - y[test, j]) ** 2).mean() / y[test, j].var()
+        print(f"{c:6} {r2:13.2f}")
 
 
 def token_spread(m, x, episode, cfg):
@@ -94,6 +160,10 @@ def main():
                          "should hand to smodp train) or from the PyTorch modules' default "
                          "initialisation (how the probe tables in docs/results.md before "
                          "'Predicting v' were made)")
+    ap.add_argument("--places", action="store_true",
+                    help="fit each cube's place in the row to the tokens (ridge regression, "
+                         "no training of the encoder) and report the held-out R^2 per cube")
+    ap.add_argument("--ridge", type=float, default=10.0, help="--places: the ridge penalty")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -107,6 +177,9 @@ def main():
         if a.init == "smodp":
             m.load_tensors({k: torch.from_numpy(v) for k, v in
                             checkpoint.init_tensors(cfg, a.init_seed).items()})
+    if a.places:
+        probe_places(m, a.data, a.starts, a.ridge, not a.checkpoint)
+        return
     images, y, episode = load(a.data, a.starts, a.ahead)
     if images.shape[1] != cfg.n_views or images.shape[2] != cfg.image_size:
         sys.exit(f"the episodes' {images.shape[1]} views of {images.shape[2]} px do not fit "
