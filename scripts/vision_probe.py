@@ -48,6 +48,23 @@ from open_loop import ALOHA_NAMES as NAMES, ALOHA_VIEWS as VIEWS  # noqa: E402
 from smodp_torch import checkpoint, config, model  # noqa: E402
 
 
+def start_images(f, starts):
+    """The episode's first `starts` observations, the views stacked in the policy's order."""
+    return [np.stack([f["observations/images/" + v][t] for v in VIEWS]) for t in range(starts)]
+
+
+def check_fits(images, cfg):
+    if images.shape[1] != cfg.n_views or images.shape[2] != cfg.image_size:
+        sys.exit(f"the episodes' {images.shape[1]} views of {images.shape[2]} px do not fit "
+                 f"the config's {cfg.n_views} of {cfg.image_size}")
+
+
+def set_image_stats(m, x):
+    """A fresh policy's image normalisation, from these images (as `--stats data` would)."""
+    m.norm.image_mean.copy_(x.mean((0, 1, 2, 3)) / 255.0)
+    m.norm.image_std.copy_(x.std((0, 1, 2, 3)) / 255.0)
+
+
 def load(data, starts, ahead):
     images, targets, episode = [], [], []
     files = sorted(glob.glob(os.path.join(data, "*", "*.hdf5")))
@@ -56,10 +73,9 @@ def load(data, starts, ahead):
     for i, fn in enumerate(files):
         with h5py.File(fn, "r") as f:
             act = f["action"][:]
-            for t in range(starts):
-                images.append(np.stack([f["observations/images/" + v][t] for v in VIEWS]))
-                targets.append(act[min(t + ahead, len(act) - 1)])
-                episode.append(i)
+            images += start_images(f, starts)
+            targets += [act[min(t + ahead, len(act) - 1)] for t in range(starts)]
+            episode += [i] * starts
         print(f"\rloading {i + 1}/{len(files)} episodes", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     return np.array(images), np.array(targets, dtype=np.float32), np.array(episode)
@@ -90,10 +106,9 @@ def place_targets(data, starts):
             places = cube_places(f["observations/images/cam_high"][0])
             if places is None:
                 continue  # not a scene of three cubes
-            for t in range(starts):
-                images.append(np.stack([f["observations/images/" + v][t] for v in VIEWS]))
-                targets.append(places)
-                episode.append(i)
+            images += start_images(f, starts)
+            targets += [places] * starts
+            episode += [i] * starts
     if not images:
         sys.exit(f"no episode of {data} shows the red, green and blue cubes in cam_high")
     return np.array(images), np.array(targets, dtype=np.float64), np.array(episode)
@@ -101,10 +116,10 @@ def place_targets(data, starts):
 
 def probe_places(m, data, starts, ridge, fresh):
     images, y, episode = place_targets(data, starts)
+    check_fits(images, m.cfg)
     x = torch.from_numpy(images).float()
-    if fresh:  # a fresh policy's normalisation, as `smodp train --stats data` would set it
-        m.norm.image_mean.copy_(x.mean((0, 1, 2, 3)) / 255.0)
-        m.norm.image_std.copy_(x.std((0, 1, 2, 3)) / 255.0)
+    if fresh:
+        set_image_stats(m, x)
     with torch.no_grad():
         tok = torch.cat([m.encode_images(x[i:i + 64]).flatten(1) for i in range(0, len(x), 64)])
     z = tok.double().numpy()
@@ -181,9 +196,7 @@ def main():
         probe_places(m, a.data, a.starts, a.ridge, not a.checkpoint)
         return
     images, y, episode = load(a.data, a.starts, a.ahead)
-    if images.shape[1] != cfg.n_views or images.shape[2] != cfg.image_size:
-        sys.exit(f"the episodes' {images.shape[1]} views of {images.shape[2]} px do not fit "
-                 f"the config's {cfg.n_views} of {cfg.image_size}")
+    check_fits(images, cfg)
     std = y.std(0)
     y = torch.from_numpy((y - y.mean(0)) / np.maximum(std, 1e-3))
     x = torch.from_numpy(images).float()
@@ -192,8 +205,7 @@ def main():
         if a.iterations == 0:
             return
     else:
-        m.norm.image_mean.copy_(x.mean((0, 1, 2, 3)) / 255.0)
-        m.norm.image_std.copy_(x.std((0, 1, 2, 3)) / 255.0)
+        set_image_stats(m, x)
     pooled = a.head == "pooled"
     head = torch.nn.Linear(cfg.d_model if pooled else cfg.vision_tokens * cfg.d_model, y.shape[1])
     params = list(m.vision.parameters()) + list(head.parameters())

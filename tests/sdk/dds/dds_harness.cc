@@ -326,13 +326,11 @@ FakeRobot::Published FakeRobot::count_published(double seconds) {
   Published out;
   poll_until(seconds, [&] {
     dds::take_each<smodp_msgs_msg_dds__Heartbeat_>(hb_, [&](const auto& h) {
-      out.heartbeats++;
       out.heartbeat_stamps_ns.push_back(dds::to_ns(h.header.stamp));
       for (const char* t : {h.state_name, h.reason, h.task, h.model, h.header.frame_id})
         out.longest_text = std::max(out.longest_text, text_length(t));
     });
     dds::take_each<diagnostic_msgs_msg_dds__DiagnosticArray_>(diag_, [&](const auto& a) {
-      out.diagnostics++;
       out.diagnostics_stamps_ns.push_back(dds::to_ns(a.header.stamp));
       for (uint32_t s = 0; s < a.status._length; ++s) {
         const auto& st = a.status._buffer[s];

@@ -105,11 +105,13 @@ class FakeRobot {
   // What the node published on its heartbeat and diagnostics topics over a time, taken as it
   // arrives (the readers keep 50 samples; a burst would otherwise hide in their history).
   struct Published {
-    int heartbeats = 0, diagnostics = 0;
+    // The node's stamp of each sample received: a rate judged by them does not depend on
+    // delivery delays.
+    std::vector<int64_t> heartbeat_stamps_ns, diagnostics_stamps_ns;
     size_t longest_text = 0;  // the longest text field of any heartbeat or diagnostics
     std::string last_rejection, malformed_images, malformed_joint_states, unknown_tasks;
-    // The node's own stamps: a rate judged by them does not depend on delivery delays.
-    std::vector<int64_t> heartbeat_stamps_ns, diagnostics_stamps_ns;
+    int heartbeats() const { return static_cast<int>(heartbeat_stamps_ns.size()); }
+    int diagnostics() const { return static_cast<int>(diagnostics_stamps_ns.size()); }
   };
   Published count_published(double seconds);
   void drain_status();  // drops every heartbeat and diagnostics received so far

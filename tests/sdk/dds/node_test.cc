@@ -267,20 +267,20 @@ TEST_F(NodeTest, BurstOfBadInputIsCountedAtTheConfiguredRatesWithBoundedText) {
   std::printf(
       "sent %d bad samples in %.1f s; node published %d heartbeats, %d diagnostics; "
       "longest text %zu bytes; malformed_images %s\n",
-      sent, kSeconds, pub.heartbeats, pub.diagnostics, pub.longest_text,
+      sent, kSeconds, pub.heartbeats(), pub.diagnostics(), pub.longest_text,
       pub.malformed_images.c_str());
   ASSERT_GT(sent, 1000);
   // The configured rates, judged on the node's stamps (delivery may be late under load).
-  EXPECT_LE(pub.heartbeats, most_in_span(pub.heartbeat_stamps_ns, 1.0 / 20, 1));
-  EXPECT_LE(pub.diagnostics, most_in_span(pub.diagnostics_stamps_ns, 1.0 / 10, 1));
+  EXPECT_LE(pub.heartbeats(), most_in_span(pub.heartbeat_stamps_ns, 1.0 / 20, 1));
+  EXPECT_LE(pub.diagnostics(), most_in_span(pub.diagnostics_stamps_ns, 1.0 / 10, 1));
   // ... and it kept publishing through the burst (lenient: a loaded machine may be late).
-  EXPECT_GE(pub.heartbeats, 10);
-  EXPECT_GE(pub.diagnostics, 5);
+  EXPECT_GE(pub.heartbeats(), 10);
+  EXPECT_GE(pub.diagnostics(), 5);
   EXPECT_LE(pub.longest_text, dds::kMaxTextBytes);
   EXPECT_FALSE(pub.last_rejection.empty());
   // Counters accumulate between publications: far more than one per diagnostics message.
-  EXPECT_GT(std::stoll(pub.malformed_images), 10LL * pub.diagnostics) << pub.malformed_images;
-  EXPECT_GT(std::stoll(pub.malformed_joint_states), 10LL * pub.diagnostics);
+  EXPECT_GT(std::stoll(pub.malformed_images), 10LL * pub.diagnostics()) << pub.malformed_images;
+  EXPECT_GT(std::stoll(pub.malformed_joint_states), 10LL * pub.diagnostics());
   EXPECT_GT(std::stoll(pub.unknown_tasks), 1);
   // -v: at most one line per second per reason (4 reasons over ~2 s, each <= 256 bytes + note).
   const size_t logged = node_->log().size() - log_before;
@@ -304,13 +304,13 @@ TEST_F(NodeTest, TaskChangesPublishEarlyAtMostOncePerPeriod) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   counter.join();
-  std::printf("task flipping for %.1f s: %d heartbeats, %d diagnostics\n", kSeconds, pub.heartbeats,
-              pub.diagnostics);
+  std::printf("task flipping for %.1f s: %d heartbeats, %d diagnostics\n", kSeconds,
+              pub.heartbeats(), pub.diagnostics());
   // Judged on the node's stamps: samples delayed in delivery (a slow, instrumented build) fall
   // into the receiving window late and would count twice against the window's rate.
-  EXPECT_LE(pub.heartbeats, most_in_span(pub.heartbeat_stamps_ns, 1.0 / 20, 2));
-  EXPECT_LE(pub.diagnostics, most_in_span(pub.diagnostics_stamps_ns, 1.0 / 10, 2));
-  EXPECT_GE(pub.heartbeats, 10);
+  EXPECT_LE(pub.heartbeats(), most_in_span(pub.heartbeat_stamps_ns, 1.0 / 20, 2));
+  EXPECT_LE(pub.diagnostics(), most_in_span(pub.diagnostics_stamps_ns, 1.0 / 10, 2));
+  EXPECT_GE(pub.heartbeats(), 10);
 }
 
 // A camera whose frames are all rejected goes stale; the hold names the rejection, which is
