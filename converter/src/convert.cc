@@ -173,6 +173,7 @@ flatbuffers::Offset<fb::Config> write_config(flatbuffers::FlatBufferBuilder& b,
   cb.add_tokens_per_view(c.tokens_per_view);
   cb.add_pool_cells(c.pool_cells);
   cb.add_prediction(static_cast<uint8_t>(c.prediction));
+  cb.add_goal_film(c.goal_film);
   cb.add_cnn_channels(channels);
   cb.add_gn_groups(c.gn_groups);
   cb.add_text_dim(c.text_dim);

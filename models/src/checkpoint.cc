@@ -107,6 +107,12 @@ Checkpoint init_checkpoint(const ModelConfig& cfg, uint64_t seed) {
   for_each_tensor(cfg, [&](const TensorSpec& s) {
     std::vector<float> v(static_cast<size_t>(s.numel()));
     const std::string name = s.name;
+    if (name.rfind("ctx.film.", 0) == 0) {
+      // Zero, and no draw: the goal scaling starts as the identity, and every other tensor
+      // gets the values it gets without goal_film, so either start is the same network.
+      ck.tensors.emplace(name, std::move(v));
+      return;
+    }
     switch (s.role) {
       case TensorRole::kLinearWeight:
       case TensorRole::kConvWeight: {

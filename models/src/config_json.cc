@@ -100,6 +100,8 @@ ModelConfig config_from_json(const std::string& text) {
       c.tokens_per_view = get_int(v, k);
     else if (k == "pool_cells")
       c.pool_cells = get_int(v, k);
+    else if (k == "goal_film")
+      c.goal_film = get_bool(v, k);
     else if (k == "cnn_channels") {
       if (!v.is_array() || v.empty() || v.size() > kMaxCnnStages)
         bad(k, "must be a list of 1 to 6 channel counts");
@@ -180,6 +182,7 @@ std::string config_to_json(const ModelConfig& c, int indent) {
   j["image_size"] = c.image_size;
   j["tokens_per_view"] = c.tokens_per_view;
   if (c.pool_cells != 0) j["pool_cells"] = c.pool_cells;  // absent: a token per cell
+  if (c.goal_film) j["goal_film"] = true;                 // absent: no goal scaling
   json ch = json::array();
   for (int i = 0; i < c.cnn_stages; ++i) ch.push_back(c.cnn_channels[i]);
   j["cnn_channels"] = ch;

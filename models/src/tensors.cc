@@ -113,6 +113,7 @@ void for_each_tensor(const ModelConfig& cfg, TensorVisitor visit, void* user) {
   e.set_scope(Module::kContext);
   e.linear("ctx.proprio", D, cfg.proprio_dim);
   e.linear("ctx.goal", D, cfg.text_dim);
+  if (cfg.goal_film) e.linear("ctx.film", D, cfg.text_dim);
   e.emit("ctx.pos", TensorRole::kEmbedding, 2, cfg.context_tokens(), D);
 
   e.set_scope(Module::kSkill);

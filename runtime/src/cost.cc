@@ -78,6 +78,10 @@ ChunkCost cost_of(const models::ModelConfig& c, const TensorRef* w, bool dense) 
   once.linear(ix.vision_proj, static_cast<uint64_t>(c.vision_tokens()));
   once.linear(ix.ctx_proprio, 1);
   once.linear(ix.ctx_goal, 1);
+  if (c.goal_film) {
+    once.linear(ix.ctx_film, 1);
+    once.macs += static_cast<uint64_t>(c.vision_tokens()) * c.d_model;
+  }
   once.linear(ix.skill_q, 1);
   once.linear(ix.skill_k, Tc);
   once.linear(ix.skill_v, Tc);

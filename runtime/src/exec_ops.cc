@@ -110,6 +110,7 @@ constexpr NamedLayer kLayerTensors[] = {
 int* slot_of(TensorIndex& ix, const char* key) {
   for (const Named& m : kModelTensors)
     if (std::strcmp(key, m.name) == 0) return &(ix.*m.slot);
+  if (std::strcmp(key, "ctx.film") == 0) return &ix.ctx_film;
   int n = 0;
   if (const char* rest = after_number(key, "vision.stages.", &n)) {
     if (n >= models::kMaxCnnStages) return nullptr;
@@ -162,6 +163,7 @@ bool TensorIndex::build(const models::ModelConfig& cfg) {
   models::for_each_tensor(cfg, [&b](const models::TensorSpec& spec) { b(spec); });
   bool ok = b.ok;
   for (const Named& m : kModelTensors) ok = ok && this->*m.slot >= 0;
+  ok = ok && (ctx_film >= 0) == cfg.goal_film;
   for (int s = 0; s < cfg.cnn_stages; ++s) {
     const StageIndex& st = stages[s];
     const bool last = s + 1 == cfg.cnn_stages;

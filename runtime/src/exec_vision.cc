@@ -1,4 +1,4 @@
-// The vision encoder (docs/model.md §2) and the context tokens (§3).
+// The vision encoder (docs/model.md §2) and the context tokens (§3, the goal scaling included).
 #include <cmath>
 #include <cstring>
 
@@ -85,6 +85,15 @@ void Exec::context_tokens(const float* proprio, const float* goal) {
   for (int i = 0; i < P; ++i) tmp[i] = models::normalize_proprio(proprio[i], pm[i], ps[i]);
   linear(tensors.ctx_proprio, tmp, 1, P, bufs.ctx + static_cast<long>(Tv) * D, D);
   linear(tensors.ctx_goal, goal, 1, cfg.text_dim, bufs.ctx + static_cast<long>(Tv + 1) * D, D);
+  if (cfg.goal_film) {
+    // The gain 1 + ctx.film(g), computed into tmp (the proprio there is used up).
+    linear(tensors.ctx_film, goal, 1, cfg.text_dim, tmp, D);
+    for (int d = 0; d < D; ++d) tmp[d] += 1.0f;
+    for (int tkn = 0; tkn < Tv; ++tkn) {
+      float* row = bufs.ctx + static_cast<long>(tkn) * D;
+      for (int d = 0; d < D; ++d) row[d] *= tmp[d];
+    }
+  }
   const float* pos = f32(tensors.ctx_pos);
   const long n = static_cast<long>(cfg.context_tokens()) * D;
   for (long i = 0; i < n; ++i) bufs.ctx[i] += pos[i];

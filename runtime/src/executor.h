@@ -36,6 +36,7 @@ struct TensorIndex {
   int stem, stem_norm;
   StageIndex stages[models::kMaxCnnStages];
   int vision_proj, view_embed, ctx_proprio, ctx_goal, ctx_pos;
+  int ctx_film;  // -1 without goal_film
   int skill_query, skill_norm, skill_q, skill_k, skill_v, skill_o, skill_fc1, skill_fc2;
   int cond_c, cond_z, act_in, act_pos, time_fc1, time_fc2;
   LayerIndex layers[models::kMaxLayers];

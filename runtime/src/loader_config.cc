@@ -35,6 +35,7 @@ Status read_config(const fb::Config* in, models::ModelConfig* out) {
   c.image_size = in->image_size();
   c.tokens_per_view = in->tokens_per_view();
   c.pool_cells = in->pool_cells();
+  c.goal_film = in->goal_film();
   const auto* ch = in->cnn_channels();
   if (!ch || ch->size() == 0 || ch->size() > static_cast<uint32_t>(models::kMaxCnnStages))
     return Status::Error(ErrorCode::kCorruptModel,

@@ -129,6 +129,24 @@ TEST(ConfigJson, PredictionIsEpsilonUnlessSaidAndRoundTrips) {
   }
 }
 
+TEST(ConfigJson, GoalFilmAddsOneLinearAndIsAbsentByDefault) {
+  const auto c = config_from_json(R"({"goal_film": true})");
+  EXPECT_TRUE(c.goal_film);
+  EXPECT_EQ(config_from_json(config_to_json(c, -1)), c);
+  int film = 0;
+  for (const auto& s : tensor_list(c))
+    if (std::string(s.name).rfind("ctx.film.", 0) == 0) {
+      ++film;
+      EXPECT_EQ(s.shape[0], c.d_model) << s.name;
+    }
+  EXPECT_EQ(film, 2);
+  const auto d = load_config("tiny");
+  EXPECT_FALSE(d.goal_film);
+  EXPECT_EQ(config_to_json(d, -1).find("goal_film"), std::string::npos);
+  EXPECT_EQ(tensor_list(config_from_json("{}")).size() + 2, tensor_list(c).size());
+  EXPECT_NE(error_of(R"({"goal_film": 1})").find("goal_film"), std::string::npos);
+}
+
 TEST(ConfigJson, MissingFileNamesBuiltins) {
   try {
     load_config("/nonexistent/x.json");

@@ -235,6 +235,12 @@ Outputs run(const models::Checkpoint& ck, const Inputs& in, const Options& opts)
   }
   C.push_back(m.lin("ctx.proprio", p));
   C.push_back(m.lin("ctx.goal", Vec(in.goal.begin(), in.goal.end())));
+  if (c.goal_film) {
+    // Every vision token (all rows but the last two) times 1 + ctx.film(g), feature by feature.
+    const Vec gain = m.lin("ctx.film", Vec(in.goal.begin(), in.goal.end()));
+    for (size_t t = 0; t + 2 < C.size(); ++t)
+      for (int d = 0; d < D; ++d) C[t][d] *= 1.0 + gain[d];
+  }
   for (int t = 0; t < Tc; ++t)
     for (int d = 0; d < D; ++d) C[t][d] += m.t("ctx.pos")[static_cast<size_t>(t) * D + d];
 

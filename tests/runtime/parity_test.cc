@@ -27,12 +27,13 @@ struct Case {
   bool renormalize;
   bool one_token_per_view = false;  // tiny's 2 x 2 cells side by side in one token
   bool v_prediction = false;        // the head predicts v instead of eps
+  bool goal_film = false;           // the vision tokens scaled by 1 + ctx.film(goal)
 };
 
 std::string name_of(const Case& k) {
   return std::string(models::to_string(k.attention)) + "/" + models::to_string(k.routing) +
          (k.renormalize ? "/renorm" : "") + (k.one_token_per_view ? "/cells" : "") +
-         (k.v_prediction ? "/v" : "");
+         (k.v_prediction ? "/v" : "") + (k.goal_film ? "/film" : "");
 }
 
 models::Checkpoint checkpoint_for(const Case& k, uint64_t seed = 3) {
@@ -45,7 +46,15 @@ models::Checkpoint checkpoint_for(const Case& k, uint64_t seed = 3) {
     c.tokens_per_view = 1;
   }
   if (k.v_prediction) c.prediction = models::Prediction::kV;
+  c.goal_film = k.goal_film;
   models::Checkpoint ck = models::init_checkpoint(c, seed);
+  if (c.goal_film) {
+    // ctx.film starts at zero (the identity); gains of order 1 make the scaling matter.
+    for (const char* n : {"ctx.film.weight", "ctx.film.bias"}) {
+      auto& w = ck.at(n);
+      for (size_t i = 0; i < w.size(); ++i) w[i] = 0.5f * testing::unit_value(seed + 11, i);
+    }
+  }
   // Non-neutral statistics so normalisation and de-normalisation are part of the comparison.
   ck.at("norm.image_mean") = {0.4f, 0.5f, 0.6f};
   ck.at("norm.image_std") = {0.2f, 0.25f, 0.3f};
@@ -115,6 +124,8 @@ std::vector<Case> all_cases() {
   out.push_back({models::AttentionMode::kFull, models::RoutingMode::kNoise, true});
   out.push_back({models::AttentionMode::kBlock, models::RoutingMode::kSkill, false, true});
   out.push_back({models::AttentionMode::kBlock, models::RoutingMode::kSkill, false, true, true});
+  out.push_back(
+      {models::AttentionMode::kBlock, models::RoutingMode::kSkill, false, true, true, true});
   return out;
 }
 

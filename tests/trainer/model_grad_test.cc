@@ -107,7 +107,8 @@ std::map<std::string, std::vector<T>> params_for(const models::ModelConfig& c, u
     // Non-trivial norm affines and embeddings, so their gradients are exercised.
     const bool jitter =
         name.find("norm") != std::string::npos || name.find("pos") != std::string::npos ||
-        name.find("embed") != std::string::npos || name.find("query") != std::string::npos;
+        name.find("embed") != std::string::npos || name.find("query") != std::string::npos ||
+        name.find("film") != std::string::npos;  // zero at init: the identity scaling
     if (jitter && name.rfind("norm.", 0) != 0) {
       for (auto& x : dst) x += T(nd(rng));
     }
@@ -125,6 +126,7 @@ struct Mode {
   // 1e-5 of its kink, so the central difference at h = 1e-5 straddles it (it matches the
   // analytic gradient at h = 1e-6 and 1e-7); seed 8 is an ordinary point.
   uint64_t param_seed = 7;
+  bool goal_film = false;  // the vision tokens scaled by 1 + ctx.film(goal)
 };
 
 class ModelGrad : public ::testing::TestWithParam<Mode> {};
@@ -136,6 +138,7 @@ TEST_P(ModelGrad, EveryParameterTensorMatchesFiniteDifferences) {
     cfg.pool_cells = cfg.tokens_per_view;
     cfg.tokens_per_view = 1;
   }
+  cfg.goal_film = m.goal_film;
   auto params = params_for<double>(cfg, m.param_seed);
   const Batch batch = make_batch(cfg, 4, 11);
   ModelCore<double> core(cfg);
@@ -191,7 +194,9 @@ INSTANTIATE_TEST_SUITE_P(
                       Mode{models::RoutingMode::kSkill, models::AttentionMode::kBlock, false,
                            models::LoadBalance::kContextAndChunks},
                       Mode{models::RoutingMode::kSkill, models::AttentionMode::kBlock, false,
-                           models::LoadBalance::kTokens, true, 8}));
+                           models::LoadBalance::kTokens, true, 8},
+                      Mode{models::RoutingMode::kSkill, models::AttentionMode::kBlock, false,
+                           models::LoadBalance::kContextAndChunks, true, 8, true}));
 
 TEST(TrainModel, ResultDoesNotDependOnThreadCount) {
   const models::ModelConfig cfg =

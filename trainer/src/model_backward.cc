@@ -184,14 +184,19 @@ void skill_predictor_backward(const models::ModelConfig& cfg, const Net<T>& net,
   LayerNorm<T>::backward(net.skill_norm, tp.skill_ln, dcn, grad(g.skill_norm), dctx, true);
 }
 
-// §3 reversed: ctx.pos and the proprio and goal tokens.
+// §3 reversed: ctx.pos, the proprio and goal tokens, and with goal_film the gain; dctx's
+// vision rows leave holding the gradient on the tokens before the scaling.
 template <class T>
 void context_tokens_backward(const models::ModelConfig& cfg, const Net<T>& net, const Net<T>& g,
-                             const SampleTape<T>& tp, const Mat<T>& dctx) {
+                             const SampleTape<T>& tp, Mat<T>& dctx) {
   const int Tv = cfg.vision_tokens();
   MatMap<T>(grad(g.ctx_pos), cfg.context_tokens(), cfg.d_model) += dctx;
   Linear<T>::backward(net.ctx_proprio, tp.pn, Mat<T>(dctx.row(Tv)), grad(g.ctx_proprio), nullptr);
   Linear<T>::backward(net.ctx_goal, tp.goal, Mat<T>(dctx.row(Tv + 1)), grad(g.ctx_goal), nullptr);
+  if (!cfg.goal_film) return;
+  const Mat<T> dgain = (dctx.topRows(Tv).array() * tp.vis.array()).colwise().sum().matrix();
+  Linear<T>::backward(net.ctx_film, tp.goal, dgain, grad(g.ctx_film), nullptr);
+  dctx.topRows(Tv).array().rowwise() *= tp.gain.row(0).array();
 }
 
 // §1-§2 reversed: the view embeddings, vision.proj, then each image's pooling and CNN.

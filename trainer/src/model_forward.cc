@@ -75,6 +75,7 @@ Net<T> build_net(const models::ModelConfig& cfg,
   net.view_embed = lookup("vision.view_embed");
   net.ctx_proprio = lin("ctx.proprio", D, cfg.proprio_dim);
   net.ctx_goal = lin("ctx.goal", D, cfg.text_dim);
+  if (cfg.goal_film) net.ctx_film = lin("ctx.film", D, cfg.text_dim);
   net.ctx_pos = lookup("ctx.pos");
   net.skill_query = lookup("skill.query");
   net.skill_norm = aff("skill.norm", D);
@@ -208,7 +209,8 @@ void encode_images(const models::ModelConfig& cfg, const Net<T>& net, const Batc
   }
 }
 
-// §3: the proprio and goal tokens after the vision tokens, then C = tokens + ctx.pos.
+// §3: the proprio and goal tokens after the vision tokens, the vision tokens scaled by
+// 1 + ctx.film(g) with goal_film, then C = tokens + ctx.pos.
 template <class T>
 void context_tokens(const models::ModelConfig& cfg, const Net<T>& net, const Batch& batch, int i,
                     SampleTape<T>& tp, Scratch<T>& s) {
@@ -224,6 +226,12 @@ void context_tokens(const models::ModelConfig& cfg, const Net<T>& net, const Bat
   for (int j = 0; j < U; ++j) tp.goal(0, j) = T(batch.goal[static_cast<size_t>(i) * U + j]);
   Linear<T>::forward(net.ctx_goal, tp.goal, s.proj);
   tp.ctx.row(Tv + 1) = s.proj.row(0);
+  if (cfg.goal_film) {
+    Linear<T>::forward(net.ctx_film, tp.goal, tp.gain);
+    tp.gain.array() += T(1);
+    tp.vis = tp.ctx.topRows(Tv);
+    tp.ctx.topRows(Tv).array().rowwise() *= tp.gain.row(0).array();
+  }
   tp.ctx += CMatMap<T>(net.ctx_pos, cfg.context_tokens(), cfg.d_model);
 }
 

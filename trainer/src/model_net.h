@@ -38,6 +38,7 @@ struct Net {
   LinearParams<T> vision_proj;
   const T* view_embed = nullptr;
   LinearParams<T> ctx_proprio, ctx_goal;
+  LinearParams<T> ctx_film;  // null pointers without goal_film
   const T* ctx_pos = nullptr;
   const T* skill_query = nullptr;
   AffineParams<T> skill_norm;
@@ -101,6 +102,7 @@ struct SampleTape {
   std::vector<ImageTape<T>> images;
   Mat<T> pooled;  // [V Nf g^2, C]
   Mat<T> pn, goal, ctx;
+  Mat<T> gain, vis;  // goal_film: 1 + ctx.film(g) [1, D] and the vision tokens it scaled
   typename LayerNorm<T>::Cache skill_ln;
   Mat<T> cn, query, sq, sk, sv, satt, a, z;
   typename Attention<T>::Cache skill_attn;

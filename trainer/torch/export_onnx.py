@@ -286,6 +286,10 @@ class Exporter:
         tok = g.op("Add", [g.op("Reshape", [tok, g.ints("s.img_cells", [N, cfg.tokens_per_view, D])]),
                            g.const("vision.view_embed_per_image", view)])
         tok = g.op("Reshape", [tok, g.ints("s.rows_d", [-1, D])])
+        if cfg.goal_film:
+            # §3: every vision row times the one gain [1, D], before ctx.pos.
+            gain = g.op("Add", [self.linear(g, goal, "ctx.film"), g.const("c.one", 1.0)])
+            tok = g.op("Mul", [tok, gain])
         sd = self.w("norm.proprio_std")
         sd = np.where(sd < KMIN_PROPRIO_STD, 1.0, sd).astype(np.float32)
         mean = g.const("norm.proprio_mean", self.w("norm.proprio_mean"))

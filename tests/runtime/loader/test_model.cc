@@ -169,6 +169,7 @@ std::vector<uint8_t> build_test_model(const models::ModelConfig& cfg, const Test
   cb.add_tokens_per_view(cfg.tokens_per_view);
   cb.add_pool_cells(cfg.pool_cells);
   cb.add_prediction(static_cast<uint8_t>(cfg.prediction));
+  cb.add_goal_film(cfg.goal_film);
   cb.add_cnn_channels(channels);
   cb.add_gn_groups(cfg.gn_groups);
   cb.add_text_dim(cfg.text_dim);

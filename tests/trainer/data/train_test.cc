@@ -1,5 +1,7 @@
 // The training loop end to end with the real TrainModel: outputs, freezing, the time limit,
 // and a real `smodp train` subprocess killed with SIGKILL and resumed.
+#include "smodp/trainer/train.h"
+
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -18,7 +20,6 @@
 #include "smodp/models/checkpoint.h"
 #include "smodp/models/config_json.h"
 #include "smodp/trainer/sampler.h"
-#include "smodp/trainer/train.h"
 #include "smodp/trainer/train_state.h"
 
 namespace smodp::trainer {
@@ -121,11 +122,27 @@ TEST(Train, WritesCheckpointsLogAndTables) {
   EXPECT_TRUE(fs::exists(out + "/loss_curve.png"));
 }
 
-TEST(Train, FreezeExpertsKeepsEverythingButSkillAndRouter) {
-  const Data d = make_data("train_freeze");
+// Two steps of tiny into d.dir/base: a checkpoint to fine-tune from.
+void train_base(const Data& d) {
   TrainOptions base = options(d, d.dir + "/base");
   base.steps = 2;
   train(base);
+}
+
+// Two steps from d.dir/base's checkpoint under `cfg` (saved as d.dir/<name>.json) into
+// d.dir/<name>.
+TrainSummary fine_tune(const Data& d, const models::ModelConfig& cfg, const std::string& name) {
+  models::save_config(cfg, d.dir + "/" + name + ".json");
+  TrainOptions ft = options(d, d.dir + "/" + name);
+  ft.config = d.dir + "/" + name + ".json";
+  ft.steps = 2;
+  ft.init_from = d.dir + "/base/" + kCheckpointFile;
+  return train(ft);
+}
+
+TEST(Train, FreezeExpertsKeepsEverythingButSkillAndRouter) {
+  const Data d = make_data("train_freeze");
+  train_base(d);
   TrainOptions ft = options(d, d.dir + "/ft");
   ft.steps = 3;
   ft.freeze = FreezeMode::kExperts;
@@ -148,29 +165,45 @@ TEST(Train, FreezeExpertsKeepsEverythingButSkillAndRouter) {
 // from the checkpoint; a checkpoint of another network is refused before any step.
 TEST(Train, InitFromAcceptsOtherLossSettingsButNotAnotherNetwork) {
   const Data d = make_data("train_init_from");
-  TrainOptions base = options(d, d.dir + "/base");
-  base.steps = 2;
-  train(base);
+  train_base(d);
   models::ModelConfig cfg = models::load_config("tiny");
   cfg.load_balance = models::LoadBalance::kContextAndChunks;
   cfg.lambda_lb = 0.5f;
   cfg.n_exec = 2;
-  models::save_config(cfg, d.dir + "/loss_variant.json");
-  TrainOptions ft = options(d, d.dir + "/ft");
-  ft.config = d.dir + "/loss_variant.json";
-  ft.steps = 2;
-  ft.init_from = d.dir + "/base/" + kCheckpointFile;
-  EXPECT_TRUE(train(ft).completed);
-  EXPECT_EQ(models::read_checkpoint(d.dir + "/ft/" + kCheckpointFile).config.load_balance,
+  EXPECT_TRUE(fine_tune(d, cfg, "loss_variant").completed);
+  EXPECT_EQ(models::read_checkpoint(d.dir + "/loss_variant/" + kCheckpointFile).config.load_balance,
             models::LoadBalance::kContextAndChunks);
   cfg.router_hidden *= 2;
-  models::save_config(cfg, d.dir + "/other_network.json");
-  TrainOptions bad = options(d, d.dir + "/bad");
-  bad.config = d.dir + "/other_network.json";
-  bad.init_from = ft.init_from;
   try {
-    train(bad);
+    fine_tune(d, cfg, "other_network");
     FAIL() << "a checkpoint of another network was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("differs from --config"), std::string::npos) << e.what();
+  }
+}
+
+// goal_film may be added to a checkpoint trained without it (ctx.film starts at zero and
+// trains); dropping it from a checkpoint that has it would lose weights and is refused.
+TEST(Train, InitFromMayAddGoalFilmButNotDropIt) {
+  const Data d = make_data("train_init_film");
+  train_base(d);
+  models::ModelConfig cfg = models::load_config("tiny");
+  cfg.goal_film = true;
+  EXPECT_TRUE(fine_tune(d, cfg, "film").completed);
+  const auto before = models::read_checkpoint(d.dir + "/base/" + kCheckpointFile);
+  const auto after = models::read_checkpoint(d.dir + "/film/" + kCheckpointFile);
+  EXPECT_TRUE(after.config.goal_film);
+  double film = 0;
+  for (float x : after.tensors.at("ctx.film.weight")) film += std::abs(x);
+  EXPECT_GT(film, 0.0) << "ctx.film should train away from zero";
+  EXPECT_NE(before.tensors.at("ctx.goal.weight"), after.tensors.at("ctx.goal.weight"));
+
+  TrainOptions drop = options(d, d.dir + "/drop");
+  drop.steps = 1;
+  drop.init_from = d.dir + "/film/" + kCheckpointFile;
+  try {
+    train(drop);
+    FAIL() << "a goal_film checkpoint was accepted by a config without it";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("differs from --config"), std::string::npos) << e.what();
   }

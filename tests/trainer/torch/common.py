@@ -41,8 +41,9 @@ def smodp_init(smodp, cfg_path, out, seed=1):
 
 
 def perturb_checkpoint(path, seed):
-    """Gives the statistics and norm affines non-trivial values, so their effect and their
-    gradients are exercised (an initialised checkpoint has them neutral)."""
+    """Gives the statistics, norm affines and ctx.film non-trivial values, so their effect and
+    their gradients are exercised (an initialised checkpoint has them neutral; a zero ctx.film
+    is the identity scaling)."""
     tensors, meta = safetensors.read(path)
     g = torch.Generator().manual_seed(seed)
     for name, t in tensors.items():
@@ -61,6 +62,8 @@ def perturb_checkpoint(path, seed):
             tensors[name] = 1.0 + 0.2 * torch.randn(t.shape, generator=g)
         elif "norm" in name and name.endswith(".bias"):
             tensors[name] = 0.1 * torch.randn(t.shape, generator=g)
+        elif name.startswith("ctx.film."):
+            tensors[name] = torch.rand(t.shape, generator=g) - 0.5  # in [-0.5, 0.5)
     safetensors.write(path, list(tensors.items()), meta)
 
 

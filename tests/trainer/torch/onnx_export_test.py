@@ -9,7 +9,8 @@ Tolerance: max |a_onnx - a_runtime| <= 2e-5 on the de-normalised actions (observ
 steps do not amplify it), gates within 1e-6, experts equal. Also checked: the unrolled
 chunk graph equals the two-graph loop, the sidecar's names and shapes are the graphs', a
 causal / noise-routed variant (per-step experts, the masked attention), one token per view
-from its pooled cells side by side (`pool_cells`), an expert that no
+from its pooled cells side by side (`pool_cells`), a v-predicting head, vision tokens scaled
+by the goal (`goal_film`, ctx.film made non-zero), an expert that no
 row chooses, opset 13 (LayerNorm spelled out), refusal of an unknown operator, and clear
 errors for a missing or corrupt checkpoint.
 
@@ -186,6 +187,14 @@ class AgainstRuntime(unittest.TestCase):
                                   os.path.join(self.tmp.name, "vpred.json"))
         cfg, model_path, out = self.prepare("vpred", src, 11)
         self.check_chunk(cfg, model_path, out, 12, 13)
+
+    def test_goal_scaled_vision_tokens_match_the_runtime(self):
+        src = common.write_config(common.variant("tiny", "block", "skill", goal_film=True),
+                                  os.path.join(self.tmp.name, "film.json"))
+        cfg, model_path, out = self.prepare("film", src, 14)
+        self.assertIn("ctx.film.weight", {t.name for t in onnx.load(
+            os.path.join(out, "context.onnx")).graph.initializer})
+        self.check_chunk(cfg, model_path, out, 15, 16)
 
     def test_an_expert_no_row_chooses(self):
         cfg, model_path, out = self.prepare("starved", "tiny", 5, starve=3)

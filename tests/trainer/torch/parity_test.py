@@ -33,6 +33,7 @@ VARIANTS = [("block", "skill", {}), ("causal", "skill", {}), ("full", "skill", {
             ("block", "noise", {}), ("causal", "dense", {}), ("full", "noise", {}),
             ("block", "skill", {"tokens_per_view": 1, "pool_cells": 4}),
             ("block", "skill", {"prediction": "v"}),
+            ("block", "skill", {"goal_film": True}),
             ("block", "skill", {"load_balance": "context_and_chunks"})]
 PARITY_PY = os.path.join(common.TORCH_DIR, "parity.py")
 
@@ -98,7 +99,8 @@ def main():
     errors = []
     with tempfile.TemporaryDirectory() as tmp:
         for i, (attention, routing, extra) in enumerate(VARIANTS):
-            name = "/".join([attention, routing, *map(str, extra.values())])
+            name = "/".join([attention, routing,
+                             *(k if v is True else str(v) for k, v in extra.items())])
             d = common.variant("tiny", attention, routing, **extra)
             cfg_path = common.write_config(d, os.path.join(tmp, f"cfg{i}.json"))
             params = os.path.join(tmp, f"params{i}.safetensors")

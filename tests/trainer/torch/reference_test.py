@@ -50,12 +50,13 @@ class AgainstCpp(unittest.TestCase):
         return path
 
     def test_tensor_list_matches_cpp_for_every_variant(self):
-        for name, routing in (("tiny", "skill"), ("tiny", "dense"), ("edge", "noise")):
-            d = common.variant(name, "block", routing)
+        for name, routing, extra in (("tiny", "skill", {}), ("tiny", "dense", {}),
+                                     ("edge", "noise", {}), ("tiny", "skill", {"goal_film": True})):
+            d = common.variant(name, "block", routing, **extra)
             path = self.init(d)
             cfg = config.from_dict(d)
             mine = [(s.name, s.shape) for s in tensors.tensor_list(cfg)]
-            self.assertEqual(header_order(path), mine, f"{name}/{routing}")
+            self.assertEqual(header_order(path), mine, f"{name}/{routing}/{extra}")
             # And the module's state dict holds exactly those tensors.
             sd = model_mod.SMoDP(cfg).state_dict()
             self.assertEqual(sorted((k, tuple(v.shape)) for k, v in sd.items()), sorted(mine))
@@ -78,6 +79,26 @@ class AgainstCpp(unittest.TestCase):
         m, _ = checkpoint.load_model(path)
         for k, v in m.state_dict().items():
             self.assertTrue(torch.equal(v, t[k]), k)
+
+    def test_goal_film_init_is_zero_and_draws_nothing(self):
+        # ctx.film starts at zero, and every other tensor is the one the seed gives without
+        # goal_film, on both sides.
+        d = common.variant("tiny", "block", "skill", goal_film=True)
+        t, meta = safetensors.read(self.init(d, seed=321))
+        cfg = config.from_dict(d)
+        self.assertEqual(json.loads(cfg.to_json()), json.loads(meta["smodp.config"]))
+        self.assertTrue(json.loads(meta["smodp.config"])["goal_film"])
+        mine = checkpoint.init_tensors(cfg, 321)
+        self.assertEqual(sorted(mine), sorted(t))
+        for k, v in mine.items():
+            self.assertTrue(np.array_equal(t[k].numpy(), v), k)
+        plain = checkpoint.init_tensors(cfg.replace(goal_film=False), 321)
+        for k, v in mine.items():
+            if k.startswith("ctx.film."):
+                self.assertFalse(v.any(), k)
+            else:
+                self.assertTrue(np.array_equal(plain[k], v), k)
+        self.assertEqual(set(mine) - set(plain), {"ctx.film.weight", "ctx.film.bias"})
 
     def test_torch_written_checkpoint_round_trips(self):
         m, _ = checkpoint.load_model(self.init("tiny"))
@@ -137,6 +158,7 @@ class Config(unittest.TestCase):
                               ({"prediction": "x0"}, ["prediction", "epsilon or v"]),
                               ({"d_model": 64.0}, ["d_model", "integer"]),
                               ({"renormalize_gates": 1}, ["renormalize_gates"]),
+                              ({"goal_film": 1}, ["goal_film", "true or false"]),
                               ({"intra_layers": [2]}, ["intra_layers"]),
                               ({"tokens_per_view": 3}, ["tokens_per_view"]),
                               ({"pool_cells": 8}, ["pool_cells", "perfect square"]),
@@ -152,6 +174,16 @@ class Config(unittest.TestCase):
         v = config.from_dict(dict(config.load("tiny").to_dict(), prediction="v"))
         self.assertEqual(v.to_dict()["prediction"], "v")
         self.assertEqual(config.from_dict(v.to_dict()), v)
+
+    def test_goal_film_is_written_only_when_true(self):
+        tiny = config.load("tiny")
+        self.assertFalse(tiny.goal_film)
+        self.assertNotIn("goal_film", tiny.to_dict())
+        f = config.from_dict(dict(tiny.to_dict(), goal_film=True))
+        self.assertIs(f.to_dict()["goal_film"], True)
+        self.assertEqual(config.from_dict(f.to_dict()), f)
+        self.assertEqual(config.from_dict(dict(tiny.to_dict(), goal_film=False)), tiny)
+        self.assertEqual(len(tensors.tensor_list(f)), len(tensors.tensor_list(tiny)) + 2)
 
     def test_builtin_parameter_counts(self):
         # The paper config is the LIBERO-scale model: about 400M parameters.
@@ -244,6 +276,33 @@ class Inference(unittest.TestCase):
         Tc = cfg.context_tokens
         for l1, l2 in zip(o1["logits"], o2["logits"]):
             self.assertTrue(torch.equal(l1[:, :Tc], l2[:, :Tc]))
+
+    def test_goal_film_scales_only_the_vision_tokens(self):
+        # C's vision rows minus ctx.pos are the unscaled model's times 1 + W g + b, feature by
+        # feature; the proprio and goal rows are unchanged; a zero ctx.film changes nothing.
+        cfg = config.from_dict(common.variant("tiny", "block", "skill", goal_film=True))
+        plain = model_mod.SMoDP(cfg.replace(goal_film=False)).double()
+        film = model_mod.SMoDP(cfg).double()
+        t = {k: torch.from_numpy(v) for k, v in checkpoint.init_tensors(cfg, 5).items()}
+        plain.load_tensors({k: v for k, v in t.items() if not k.startswith("ctx.film.")})
+        film.load_tensors(t)
+        b = {k: v.double() for k, v in common.random_batch(cfg, 3, seed=2).items()}
+        obs = (b["images"], b["proprio"], b["goal"])
+        Tv, pos = cfg.vision_tokens, film.ctx.pos
+        with torch.no_grad():
+            ref = plain.encode_context(*obs)
+            self.assertTrue(torch.equal(film.encode_context(*obs), ref))
+            g = torch.Generator().manual_seed(3)
+            W = torch.rand(cfg.d_model, cfg.text_dim, generator=g, dtype=torch.float64) - 0.5
+            bias = torch.rand(cfg.d_model, generator=g, dtype=torch.float64) - 0.5
+            film.ctx.film.weight.copy_(W)
+            film.ctx.film.bias.copy_(bias)
+            got = film.encode_context(*obs)
+        gain = 1.0 + b["goal"] @ W.T + bias  # [B, D]
+        want = (ref[:, :Tv] - pos[:Tv]) * gain[:, None] + pos[:Tv]
+        self.assertLess(float((got[:, :Tv] - want).abs().max()), 1e-12)
+        self.assertGreater(float((got[:, :Tv] - ref[:, :Tv]).abs().max()), 1e-2)
+        self.assertTrue(torch.equal(got[:, Tv:], ref[:, Tv:]))
 
     def test_all_loss_terms_are_active(self):
         cfg = config.load("tiny")

@@ -158,11 +158,21 @@ TrainSummary train(const TrainOptions& o) {
       // Fine-tuning may change the loss settings, the prediction target and n_exec, never the
       // network.
       models::Checkpoint init = models::read_checkpoint(o.init_from);
+      // goal_film may be added: its zero ctx.film leaves the checkpoint's function unchanged.
+      const bool add_film = cfg.goal_film && !init.config.goal_film;
+      if (add_film) init.config.goal_film = true;
       if (!models::same_network(init.config, cfg)) {
         throw std::invalid_argument("train: --init-from " + o.init_from + " holds a '" +
                                     init.config.name +
                                     "' network that differs from --config's beyond the loss "
-                                    "settings, prediction and n_exec (docs/data.md)");
+                                    "settings, prediction, n_exec and adding goal_film "
+                                    "(docs/data.md)");
+      }
+      if (add_film) {
+        const size_t D = static_cast<size_t>(cfg.d_model);
+        init.tensors["ctx.film.weight"].assign(D * static_cast<size_t>(cfg.text_dim), 0.0f);
+        init.tensors["ctx.film.bias"].assign(D, 0.0f);
+        std::fprintf(stderr, "train: goal_film added, ctx.film starts at zero\n");
       }
       st.params = std::move(init.tensors);
       std::fprintf(stderr, "train: initialised from %s\n", o.init_from.c_str());

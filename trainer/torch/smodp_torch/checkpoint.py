@@ -64,7 +64,11 @@ def init_tensors(cfg, seed):
     out, fan_in = {}, 1
     for s in tensor_list(cfg):
         n = int(np.prod(s.shape)) if s.shape else 1
-        if s.role in (LINEAR_WEIGHT, CONV_WEIGHT):
+        if s.name.startswith("ctx.film."):
+            # Zero and no draw: the goal scaling starts as the identity and every other
+            # tensor is what the seed gives without goal_film (docs/model.md §12).
+            v = np.zeros(n, np.float32)
+        elif s.role in (LINEAR_WEIGHT, CONV_WEIGHT):
             fan_in = n // s.shape[0]
             b = 1.0 / math.sqrt(fan_in)
             v = ((2.0 * uniform(n) - 1.0) * b).astype(np.float32)

@@ -49,6 +49,7 @@ class ModelConfig:
     image_size: int = 64
     tokens_per_view: int = 4
     pool_cells: int = 0  # 0: tokens_per_view (a token per cell)
+    goal_film: bool = False  # vision tokens scaled by 1 + ctx.film(goal) (docs/model.md §3)
     cnn_channels: tuple = (8, 16)
     gn_groups: int = 4
     text_dim: int = 32
@@ -127,6 +128,8 @@ class ModelConfig:
         d["cnn_channels"] = list(self.cnn_channels)
         if not self.pool_cells:
             del d["pool_cells"]  # as the C++ writer: absent means a token per cell
+        if not self.goal_film:
+            del d["goal_film"]  # as the C++ writer: absent means no goal scaling
         if self.prediction == "epsilon":
             del d["prediction"]  # as the C++ writer: absent means eps
         d["intra_layers"] = "all" if self.intra_layers == "all" else list(self.intra_layers)
@@ -181,10 +184,10 @@ def from_dict(j):
             if not isinstance(v, (int, float)) or isinstance(v, bool):
                 _bad(k, "must be a number")
             setattr(c, k, _f32(v))
-        elif k == "renormalize_gates":
+        elif k in ("renormalize_gates", "goal_film"):
             if not isinstance(v, bool):
                 _bad(k, "must be true or false")
-            c.renormalize_gates = v
+            setattr(c, k, v)
         elif k in ("attention", "routing", "schedule", "load_balance", "prediction"):
             if not isinstance(v, str):
                 _bad(k, "must be a string")

@@ -136,6 +136,8 @@ class _Context(nn.Module):
         super().__init__()
         self.proprio = _linear(cfg.proprio_dim, cfg.d_model)
         self.goal = _linear(cfg.text_dim, cfg.d_model)
+        if cfg.goal_film:
+            self.film = _linear(cfg.text_dim, cfg.d_model)
         self.pos = nn.Parameter(torch.zeros(cfg.context_tokens, cfg.d_model))
 
 
@@ -308,11 +310,16 @@ class SMoDP(nn.Module):
         return (tok.reshape(B, N, nt, -1) + view[None, :, None, :]).reshape(B, N * nt, -1)
 
     def context_tokens(self, tok, proprio, goal):
-        """§3: C = [vision tokens; ctx.proprio(p_n); ctx.goal(g)] + ctx.pos."""
+        """§3: C = [vision tokens; ctx.proprio(p_n); ctx.goal(g)] + ctx.pos, with goal_film
+        the vision tokens first scaled by 1 + ctx.film(g)."""
         st = self.norm
         sd = torch.where(st.proprio_std < KMIN_PROPRIO_STD, torch.ones_like(st.proprio_std),
                          st.proprio_std)
         pn = (proprio - st.proprio_mean) / sd
+        if self.cfg.goal_film:
+            # One gain per feature, shared by every view, frame and token: what a token says
+            # can depend on the instruction before any attention reads it.
+            tok = tok * (1.0 + self.ctx.film(goal))[:, None]
         c = torch.cat([tok, self.ctx.proprio(pn)[:, None], self.ctx.goal(goal)[:, None]], dim=1)
         return c + self.ctx.pos
 

@@ -60,6 +60,8 @@ def tensor_list(cfg):
     set_scope("context")
     linear("ctx.proprio", D, cfg.proprio_dim)
     linear("ctx.goal", D, cfg.text_dim)
+    if cfg.goal_film:
+        linear("ctx.film", D, cfg.text_dim)
     emit("ctx.pos", EMBEDDING, cfg.context_tokens, D)
 
     set_scope("skill_predictor")

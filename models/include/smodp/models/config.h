@@ -61,6 +61,9 @@ struct ModelConfig {
   // Cells g*g of the average pool per camera and frame (a perfect square); 0 means
   // tokens_per_view. Each token concatenates pool_cells / tokens_per_view consecutive cells.
   int pool_cells = 0;
+  // The vision tokens are scaled feature by feature by 1 + ctx.film(goal) (docs/model.md §3),
+  // so what a token says can depend on the instruction before any attention reads it.
+  bool goal_film = false;
   int cnn_stages = 2;
   int cnn_channels[kMaxCnnStages] = {8, 16, 0, 0, 0, 0};
   int gn_groups = 4;
