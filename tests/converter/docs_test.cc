@@ -42,6 +42,9 @@ std::vector<models::ModelConfig> configs() {
   auto dense = models::load_config("tiny");
   dense.routing = models::RoutingMode::kDense;
   out.push_back(dense);
+  auto film = models::load_config("tiny");
+  film.goal_film = true;
+  out.push_back(film);
   return out;
 }
 
