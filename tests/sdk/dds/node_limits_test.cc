@@ -52,8 +52,9 @@ TEST(NodeLimits, EveryPublishedActionIsWithinTheLimitsAndClippingIsCounted) {
     const int A = static_cast<int>(c.action_dim);
     for (size_t i = 0; i < c.actions.size(); ++i) {
       EXPECT_LE(std::fabs(c.actions[i]), 0.01f) << i;
-      if (i >= static_cast<size_t>(A) && i % A == 0)  // dimension 0 moves at most 0.004 a step
+      if (i >= static_cast<size_t>(A) && i % A == 0) {  // dimension 0 moves at most 0.004 a step
         EXPECT_LE(std::fabs(c.actions[i] - c.actions[i - A]), 0.004f + 1e-7f) << i;
+      }
     }
   }
   // A random model's actions are far outside +-0.01: most of them were clipped.
