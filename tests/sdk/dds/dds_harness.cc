@@ -147,10 +147,13 @@ bool poll_until(double seconds, Fn&& fn) {
 
 bool FakeRobot::wait_node(double seconds) {
   return poll_until(seconds, [&] {
-    dds_subscription_matched_status_t a, b;
+    // The trajectory reader too: a hold's stop trajectory is published once, and a writer
+    // not yet matched drops it.
+    dds_subscription_matched_status_t a, b, t;
     dds_publication_matched_status_t c;
     return dds_get_subscription_matched_status(chunk_, &a) == 0 && a.current_count > 0 &&
            dds_get_subscription_matched_status(hb_, &b) == 0 && b.current_count > 0 &&
+           dds_get_subscription_matched_status(traj_, &t) == 0 && t.current_count > 0 &&
            dds_get_publication_matched_status(joints_, &c) == 0 && c.current_count > 0;
   });
 }

@@ -55,7 +55,9 @@ class FakeRobot {
  public:
   explicit FakeRobot(int domain,
                      const std::vector<std::string>& camera_topics = default_camera_topics());
-  bool wait_node(double seconds);  // the node's chunk writer has matched our reader
+  // The node's chunk, heartbeat and trajectory writers have matched our readers, and our
+  // joint-state writer its reader.
+  bool wait_node(double seconds);
 
   void send_task(const std::string& task, uint32_t id, bool seeded, uint64_t seed);
   void send_image(int camera, int64_t stamp, int w, int h, const char* enc, int step,
